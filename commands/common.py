@@ -1,0 +1,166 @@
+"""What every subcommand shares: option bundles, the output emitter, progress, errors.
+
+A flag means the same on every command:
+
+- ``-o/--output PATH`` — where the data goes (default ``-`` = stdout), written atomically;
+- ``--format`` — the format of that data (each command lists the formats it can write);
+- ``--plot PATH`` — a PNG or SVG picture of the result, where a command has one;
+- ``-q/--quiet`` and ``-v/--verbose`` (on ``sgd`` itself) — how much goes to stderr.
+
+Data goes to stdout (or ``-o``), messages and progress to stderr.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import logging
+import os
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+__all__ = [
+    "InputArgument",
+    "OutputOption",
+    "PlotOption",
+    "configure_logging",
+    "emit_bytes",
+    "emit_json",
+    "emit_text",
+    "message",
+    "progress_reporter",
+    "stderr_console",
+]
+
+OutputOption = Annotated[
+    str,
+    typer.Option("--output", "-o", help="Write the data here ('-' = stdout); written atomically.", metavar="PATH"),
+]
+InputArgument = Annotated[
+    str,
+    typer.Argument(help="Input file ('-' = stdin).", metavar="IN", show_default=False),
+]
+PlotOption = Annotated[
+    Path | None,
+    typer.Option("--plot", help="Also draw the result as a picture (.png or .svg).", metavar="OUT.png|OUT.svg"),
+]
+
+
+def _quiet() -> bool:
+    # --quiet raises the "sgd" logger to ERROR; that logger is the one switch for stderr chatter.
+    return not logging.getLogger("sgd").isEnabledFor(logging.WARNING)
+
+
+def stderr_console() -> Any:
+    """A rich console on stderr (imported lazily: rich costs start-up time)."""
+    from rich.console import Console
+
+    return Console(stderr=True, highlight=False, soft_wrap=True)
+
+
+def message(text: str) -> None:
+    """One line for the user on stderr (suppressed by ``--quiet``)."""
+    if not _quiet():
+        sys.stderr.write(text.rstrip("\n") + "\n")
+        sys.stderr.flush()
+
+
+def _write(data: bytes, output: str | os.PathLike[str] | None) -> None:
+    from sgd.fileio import atomic_output
+
+    with atomic_output(output) as out:
+        out.write(data)
+
+
+def emit_bytes(data: bytes, output: str | os.PathLike[str] | None) -> None:
+    """Write raw bytes to ``output`` (``-`` = stdout) atomically."""
+    _write(data, output)
+
+
+def emit_json(obj: Any, output: str | os.PathLike[str] | None) -> None:
+    """Write a JSON document (UTF-8, indented, newline-terminated)."""
+    text = json.dumps(obj, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+    _write(text.encode("utf-8"), output)
+
+
+def emit_text(renderable: Any, output: str | os.PathLike[str] | None, *, width: int = 100) -> None:
+    """Write text or a rich renderable (tables …) as plain text; colour only on a terminal."""
+    if isinstance(renderable, str):
+        text = renderable if renderable.endswith("\n") or not renderable else renderable + "\n"
+        _write(text.encode("utf-8"), output)
+        return
+    from rich.console import Console
+
+    to_terminal = (output is None or str(output) == "-") and sys.stdout.isatty()
+    if to_terminal:
+        Console(highlight=False).print(renderable)
+        return
+    buffer = io.StringIO()
+    Console(file=buffer, width=width, color_system=None, highlight=False, force_terminal=False).print(renderable)
+    _write(buffer.getvalue().encode("utf-8"), output)
+
+
+ProgressCallback = Callable[[float, float | None, str], None]
+
+
+@contextmanager
+def progress_reporter(*, enabled: bool = True) -> Iterator[ProgressCallback | None]:
+    """A progress callback drawing rich progress bars on stderr, or None.
+
+    Bars appear only on an interactive stderr and not with ``--quiet``, so logs and
+    pipelines stay clean. Each distinct description gets its own bar.
+    """
+    if not enabled or _quiet() or not sys.stderr.isatty():
+        yield None
+        return
+    from rich.progress import (
+        BarColumn,
+        DownloadColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+    )
+
+    tasks: dict[str, Any] = {}
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        DownloadColumn(),
+        TimeElapsedColumn(),
+        console=stderr_console(),
+        transient=True,
+    ) as bar:
+
+        def update(done: float, total: float | None, description: str) -> None:
+            task = tasks.get(description)
+            if task is None:
+                task = tasks[description] = bar.add_task(description, total=total)
+            if done == done:  # NaN means "alive, position unknown"
+                bar.update(task, completed=done, total=total)
+
+        yield update
+
+
+class CliLogHandler(logging.Handler):
+    """Library log records → ``sgd: warning: …`` lines on stderr."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            level = record.levelname.lower()
+            sys.stderr.write(f"sgd: {level}: {record.getMessage()}\n")
+        except Exception:
+            self.handleError(record)
+
+
+def configure_logging(verbosity: int) -> None:
+    """Route the library's logging to stderr at the chosen verbosity."""
+    level = {-1: logging.ERROR, 0: logging.WARNING, 1: logging.INFO}.get(verbosity, logging.DEBUG)
+    root = logging.getLogger("sgd")
+    root.handlers[:] = [CliLogHandler()]
+    root.setLevel(level)
+    root.propagate = False

@@ -1,0 +1,171 @@
+"""Opening inputs and writing outputs safely.
+
+- ``"-"`` means stdin (for inputs) or stdout (for outputs).
+- Compressed inputs are recognised by their first bytes, not only their name.
+- Outputs are written to a temporary file beside the target and renamed into
+  place only when complete, so a failed command never leaves a partial file.
+"""
+
+from __future__ import annotations
+
+import bz2
+import contextlib
+import gzip
+import io
+import os
+import sys
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import BinaryIO, Literal
+
+from .errors import InputError, NotFoundError
+
+__all__ = [
+    "Compression",
+    "CountingReader",
+    "PathLike",
+    "atomic_output",
+    "display_name",
+    "open_binary_input",
+    "sniff_compression",
+]
+
+PathLike = str | os.PathLike[str]
+Compression = Literal["gzip", "bzip2", "none"]
+
+_GZIP_MAGIC = b"\x1f\x8b"
+_BZIP2_MAGIC = b"BZh"
+
+
+def display_name(source: PathLike | BinaryIO) -> str:
+    """A short name of an input for messages (``<stdin>`` for ``-``)."""
+    if isinstance(source, (str, os.PathLike)):
+        text = os.fspath(source)
+        return "<stdin>" if text == "-" else text
+    name = getattr(source, "name", None)
+    return name if isinstance(name, str) else "<stream>"
+
+
+def sniff_compression(head: bytes) -> Compression:
+    """Which compression the first bytes of a stream show."""
+    if head.startswith(_GZIP_MAGIC):
+        return "gzip"
+    if head.startswith(_BZIP2_MAGIC):
+        return "bzip2"
+    return "none"
+
+
+class CountingReader(io.RawIOBase):
+    """A read-only wrapper that counts the bytes read (for progress by file position)."""
+
+    def __init__(self, raw: BinaryIO) -> None:
+        super().__init__()
+        self._raw = raw
+        self.count = 0
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buffer: memoryview) -> int:  # type: ignore[override]
+        data = self._raw.read(len(buffer))
+        n = len(data)
+        buffer[:n] = data
+        self.count += n
+        return n
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self._raw.close()
+        super().close()
+
+
+@contextlib.contextmanager
+def open_binary_input(source: PathLike | BinaryIO) -> Iterator[tuple[BinaryIO, CountingReader, int | None]]:
+    """Open a file, ``-`` (stdin) or a binary stream, decompressing gzip/bzip2 transparently.
+
+    Yields
+    ------
+    (stream, counter, size)
+        ``stream`` gives the decompressed bytes; ``counter.count`` is the number of
+        *compressed* bytes consumed so far and ``size`` the compressed size when known
+        (both for progress reporting).
+
+    Raises
+    ------
+    NotFoundError
+        The file does not exist.
+    InputError
+        The path is a directory or cannot be read.
+    """
+    close_raw = False
+    size: int | None = None
+    if isinstance(source, (str, os.PathLike)):
+        if str(source) == "-":
+            raw: BinaryIO = sys.stdin.buffer
+        else:
+            path = Path(source)
+            if not path.exists():
+                raise NotFoundError(f"{path}: no such file")
+            if path.is_dir():
+                raise InputError(f"{path}: is a directory, not a file")
+            try:
+                raw = open(path, "rb")  # noqa: SIM115 - closed below
+            except OSError as exc:
+                raise InputError(f"{path}: cannot open: {exc.strerror}") from exc
+            close_raw = True
+            size = path.stat().st_size or None
+    else:
+        raw = source
+    counter = CountingReader(raw)
+    buffered = io.BufferedReader(counter, buffer_size=1 << 16)
+    try:
+        head = buffered.peek(4)[:4]
+        compression = sniff_compression(head)
+        stream: BinaryIO
+        if compression == "gzip":
+            stream = gzip.GzipFile(fileobj=buffered, mode="rb")  # type: ignore[assignment]
+        elif compression == "bzip2":
+            stream = bz2.BZ2File(buffered, mode="rb")  # type: ignore[assignment]
+        else:
+            stream = buffered  # type: ignore[assignment]
+        yield stream, counter, size
+    finally:
+        if close_raw:
+            raw.close()
+
+
+@contextlib.contextmanager
+def atomic_output(target: PathLike | None) -> Iterator[BinaryIO]:
+    """Write to ``target`` all-or-nothing.
+
+    ``None`` or ``"-"`` writes to stdout directly. Otherwise the data goes to a
+    temporary file in the target's directory, which is renamed over the target
+    only when the ``with`` block finishes without an exception; on an exception
+    the temporary file is removed and the target is left as it was.
+    """
+    if target is None or str(target) == "-":
+        out = sys.stdout.buffer
+        yield out
+        out.flush()
+        return
+    path = Path(target)
+    directory = path.parent if str(path.parent) else Path(".")
+    if not directory.is_dir():
+        raise NotFoundError(f"{path}: directory {directory} does not exist")
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=directory)
+    tmp = Path(tmp_name)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            yield handle  # type: ignore[misc]
+            handle.flush()
+            os.fsync(handle.fileno())
+        # mkstemp creates 0600; give the file the usual permissions of a new file.
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+        raise

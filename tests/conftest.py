@@ -1,0 +1,164 @@
+"""Shared fixtures: real data paths, the real `sgd` binary, a loopback HTTP server."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import threading
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+EXAMPLES = ROOT / "examples"
+DATA = Path(__file__).resolve().parent / "data"
+PARK_OSM = EXAMPLES / "lohmuehlenpark.osm"
+
+
+@pytest.fixture(scope="session")
+def park_osm() -> Path:
+    """The real OSM extract of the test area (examples/lohmuehlenpark.osm)."""
+    return PARK_OSM
+
+
+@pytest.fixture(scope="session")
+def data_dir() -> Path:
+    return DATA
+
+
+@pytest.fixture(autouse=True)
+def _isolated_cache(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Never touch the user's cache: every test gets its own SGD_CACHE_DIR."""
+    monkeypatch.setenv("SGD_CACHE_DIR", str(tmp_path_factory.mktemp("cache")))
+
+
+def _sgd_binary() -> str:
+    candidate = Path(sys.executable).parent / "sgd"
+    if candidate.exists():
+        return str(candidate)
+    found = shutil.which("sgd")
+    if found is None:
+        raise RuntimeError("the sgd command is not installed (pip install .)")
+    return found
+
+
+@dataclass
+class Completed:
+    returncode: int
+    stdout: bytes
+    stderr: str
+
+    @property
+    def text(self) -> str:
+        return self.stdout.decode("utf-8")
+
+
+@pytest.fixture(scope="session")
+def sgd_bin() -> str:
+    """Path of the installed `sgd` console script (tests run it like a user would)."""
+    return _sgd_binary()
+
+
+@pytest.fixture
+def run_sgd(sgd_bin: str, tmp_path: Path):
+    """Run the real `sgd` binary: run_sgd("fetch", "--source", …, input=b"…", cwd=…)."""
+
+    def run(*args: str, input: bytes | None = None, cwd: Path | None = None, timeout: float = 120) -> Completed:
+        env = dict(os.environ)
+        env.pop("SGD_DEBUG", None)
+        proc = subprocess.run(
+            [sgd_bin, *args],
+            input=input,
+            capture_output=True,
+            cwd=cwd or tmp_path,
+            env=env,
+            timeout=timeout,
+        )
+        return Completed(proc.returncode, proc.stdout, proc.stderr.decode("utf-8", "replace"))
+
+    return run
+
+
+@pytest.fixture
+def shell(tmp_path: Path):
+    """Run a bash pipeline (as in examples/), with the venv's bin first on PATH."""
+
+    def run(script: str, *, cwd: Path | None = None, timeout: float = 180) -> subprocess.CompletedProcess[str]:
+        env = dict(os.environ)
+        env["PATH"] = f"{Path(_sgd_binary()).parent}{os.pathsep}{env.get('PATH', '')}"
+        return subprocess.run(
+            ["bash", "-o", "pipefail", "-c", script],
+            capture_output=True,
+            text=True,
+            cwd=cwd or tmp_path,
+            env=env,
+            timeout=timeout,
+        )
+
+    return run
+
+
+# -- a scripted HTTP server on 127.0.0.1 -------------------------------------------------------
+
+
+@dataclass
+class Reply:
+    status: int = 200
+    body: bytes = b""
+    headers: dict[str, str] = field(default_factory=dict)
+    content_type: str = "application/osm3s+xml"
+
+
+@dataclass
+class ScriptedServer:
+    """Answers POSTs with the queued replies in order (the last one repeats)."""
+
+    replies: list[Reply] = field(default_factory=list)
+    requests: list[bytes] = field(default_factory=list)
+    port: int = 0
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}/api/interpreter"
+
+    def next_reply(self) -> Reply:
+        if len(self.replies) > 1:
+            return self.replies.pop(0)
+        return self.replies[0] if self.replies else Reply(500, b"no reply scripted")
+
+
+@pytest.fixture
+def overpass_server() -> Iterator[ScriptedServer]:
+    """A real HTTP server on loopback that replays recorded Overpass answers."""
+    script = ScriptedServer()
+
+    class Handler(BaseHTTPRequestHandler):
+        def do_POST(self) -> None:
+            length = int(self.headers.get("Content-Length") or 0)
+            script.requests.append(self.rfile.read(length))
+            reply = script.next_reply()
+            self.send_response(reply.status)
+            self.send_header("Content-Type", reply.content_type)
+            self.send_header("Content-Length", str(len(reply.body)))
+            for key, value in reply.headers.items():
+                self.send_header(key, value)
+            self.end_headers()
+            self.wfile.write(reply.body)
+
+        def log_message(self, format: str, *args: object) -> None:
+            return None
+
+    server = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+    script.port = server.server_address[1]
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        yield script
+    finally:
+        server.shutdown()
+        server.server_close()
