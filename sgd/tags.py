@@ -10,17 +10,17 @@ import math
 import re
 
 __all__ = [
+    "ADDRESS_KEYS",
+    "ALLOWED_BARRIER",
     "ALLOWED_HIGHWAY",
     "ALLOWED_SURFACE",
-    "ALLOWED_BARRIER",
-    "WAY_ATTRIBUTES",
     "NODE_ATTRIBUTES",
-    "ADDRESS_KEYS",
-    "parse_length_m",
-    "parse_width",
-    "parse_incline_deg",
-    "parse_number",
+    "WAY_ATTRIBUTES",
     "format_number",
+    "parse_incline_deg",
+    "parse_length_m",
+    "parse_number",
+    "parse_width",
 ]
 
 #: SPEC §5: kinds of way the router knows.
@@ -127,10 +127,7 @@ def parse_incline_deg(value: str | None, *, up_down_deg: float | None = None) ->
         return None
     number = _to_float(match.group(1))
     unit = match.group(2)
-    if unit in (None, "%"):
-        degrees = math.degrees(math.atan(number / 100.0))
-    else:
-        degrees = number
+    degrees = math.degrees(math.atan(number / 100.0)) if unit in (None, "%") else number
     if not math.isfinite(degrees) or abs(degrees) >= 90:
         return None
     return round(degrees, 4)

@@ -14,11 +14,9 @@ from __future__ import annotations
 import argparse
 import os
 import re
-import resource
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -73,12 +71,18 @@ def main() -> None:
     args = parser.parse_args()
     sgd = str(Path(sys.executable).parent / "sgd")
     with tempfile.TemporaryDirectory() as tmp:
-        print(f"{'file':>10} {'sgd fetch --source: peak RSS':>30} {'time':>8} {'lxml.etree.parse: peak RSS':>28} {'ratio':>6}")
+        print(
+            f"{'file':>10} {'sgd fetch --source: peak RSS':>30} {'time':>8} {'lxml.etree.parse: peak RSS':>28} {'ratio':>6}"
+        )
         for mb in (int(s) for s in args.sizes.split(",")):
             path = Path(tmp) / f"big{mb}.osm"
             size = build(path, mb)
             rss, seconds = peak_rss_mb([sgd, "-q", "fetch", "--source", str(path), "--bbox", BOX, "-o", os.devnull])
-            peer = [sys.executable, "-c", f"from lxml import etree; etree.parse({str(path)!r}, etree.XMLParser(huge_tree=True))"]
+            peer = [
+                sys.executable,
+                "-c",
+                f"from lxml import etree; etree.parse({str(path)!r}, etree.XMLParser(huge_tree=True))",
+            ]
             peer_rss, _ = peak_rss_mb(peer)
             print(f"{size / 1e6:8.0f}MB {rss:27.0f} MB {seconds:7.1f}s {peer_rss:25.0f} MB {peer_rss / rss:6.1f}")
             path.unlink()
