@@ -32,6 +32,7 @@ from . import __version__
 from .errors import OsmParseError, UnsupportedFormatError
 from .fileio import PathLike, atomic_output, display_name, open_binary_input
 from .model import Bounds, Element, ElementType, Member, Node, OsmData, OsmHeader, Relation, Way
+from .xmlsafe import PrefixedStream, check_xml_prefix, read_prefix, secure_iterparse, xml_error
 
 __all__ = [
     "OsmFormat",
@@ -52,16 +53,9 @@ OsmFormat = Literal["xml", "pbf"]
 ProgressCallback = Callable[[float, float | None, str], None]
 
 _PBF_SIGNATURE = b"\n\tOSMHeader"
-_PREFIX_LIMIT = 1 << 16
 _PROGRESS_EVERY = 20_000
 _ELEMENT_TAGS = ("node", "way", "relation")
 _MEMBER_TYPES = {"node", "way", "relation"}
-# Prolog before the root element: XML declaration, comments, processing instructions.
-_PROLOG = re.compile(
-    rb"\A(?:\xef\xbb\xbf)?\s*(?:<\?xml[^>]*\?>)?(?:\s+|<!--.*?-->|<\?(?!xml\b).*?\?>)*",
-    re.DOTALL,
-)
-_ROOT = re.compile(rb"<([A-Za-z_][\w.\-:]*)")
 
 
 @dataclass(slots=True)
@@ -76,61 +70,6 @@ def format_from_path(path: PathLike) -> OsmFormat:
     """The OSM format a file name asks for (``.pbf`` → pbf, anything else → XML)."""
     name = os.fspath(path).lower()
     return "pbf" if name.endswith(".pbf") else "xml"
-
-
-class _PrefixedStream:
-    """A read()-able stream that first returns already-read bytes, then the rest."""
-
-    def __init__(self, prefix: bytes, rest: BinaryIO) -> None:
-        self._prefix = prefix
-        self._rest = rest
-        self.at_eof = False  # set once the underlying stream has returned everything
-
-    def read(self, size: int = -1) -> bytes:
-        if self._prefix:
-            if size is None or size < 0:
-                data, self._prefix = self._prefix + self._rest.read(), b""
-                self.at_eof = True
-                return data
-            data, self._prefix = self._prefix[:size], self._prefix[size:]
-            return data
-        data = self._rest.read(size)
-        if not data or size is None or size < 0:
-            self.at_eof = True
-        return data
-
-
-def _read_prefix(stream: BinaryIO, name: str) -> bytes:
-    try:
-        return stream.read(_PREFIX_LIMIT)
-    except (EOFError, OSError) as exc:
-        raise OsmParseError(f"cannot decompress: {exc}", source=name) from exc
-
-
-def _check_xml_prefix(prefix: bytes, name: str) -> None:
-    """Refuse anything that is not plainly an OSM XML document, before parsing it."""
-    if not prefix.strip():
-        raise OsmParseError("empty input: no OSM data", source=name)
-    if b"\x00" in prefix:
-        raise OsmParseError("binary data, not OSM XML (or an unsupported format)", source=name)
-    match = _PROLOG.match(prefix)
-    rest = prefix[match.end() if match else 0 :]
-    if rest.startswith(b"<!DOCTYPE") or b"<!ENTITY" in prefix:
-        raise OsmParseError(
-            "document type declarations (<!DOCTYPE>/<!ENTITY>) are not allowed in OSM data; "
-            "refusing to parse (entity expansion risk)",
-            source=name,
-        )
-    root = _ROOT.match(rest)
-    if root is None:
-        if not rest.startswith(b"<"):
-            raise OsmParseError("not XML: OSM XML must start with '<'", source=name)
-        raise OsmParseError("no root element found in the first 64 KiB", source=name)
-    tag = root.group(1).decode("ascii", "replace")
-    if tag.lower() == "html":
-        raise OsmParseError("an HTML page, not OSM data", source=name)
-    if tag != "osm":
-        raise OsmParseError(f"not an OSM XML file: the root element is <{tag}>, expected <osm>", source=name)
 
 
 def _parse_id(value: str | None, what: str, name: str, line: int | None) -> int:
@@ -200,32 +139,21 @@ class OsmReader:
 
     def __iter__(self) -> Iterator[Element]:
         with open_binary_input(self.source) as (stream, counter, size):
-            prefix = _read_prefix(stream, self.name)
+            prefix = read_prefix(stream, self.name)
             if prefix[4:15] == _PBF_SIGNATURE:
-                yield from self._iter_pbf(_PrefixedStream(prefix, stream))
+                yield from self._iter_pbf(PrefixedStream(prefix, stream))
             else:
-                _check_xml_prefix(prefix, self.name)
-                yield from self._iter_xml(_PrefixedStream(prefix, stream), lambda: counter.count, size)
+                check_xml_prefix(prefix, self.name, root="osm")
+                yield from self._iter_xml(PrefixedStream(prefix, stream), lambda: counter.count, size)
 
     # -- XML ---------------------------------------------------------------------------------
 
-    def _iter_xml(self, stream: _PrefixedStream, position: Callable[[], int], size: int | None) -> Iterator[Element]:
-        from lxml import etree  # lxml is imported only by commands that read OSM
+    def _iter_xml(self, stream: PrefixedStream, position: Callable[[], int], size: int | None) -> Iterator[Element]:
+        from lxml.etree import XMLSyntaxError  # lxml is imported only by commands that read OSM
 
         name = self.name
         header = self.header
-        context = etree.iterparse(
-            stream,
-            events=("start", "end"),
-            tag=("osm", "bounds", "node", "way", "relation", "remark", "note", "meta"),
-            resolve_entities=False,
-            no_network=True,
-            load_dtd=False,
-            dtd_validation=False,
-            huge_tree=False,
-            remove_comments=True,
-            remove_pis=True,
-        )
+        context = secure_iterparse(stream, tags=("osm", "bounds", "node", "way", "relation", "remark", "note", "meta"))
         description = f"reading {name}"
         count = 0
         try:
@@ -259,21 +187,8 @@ class OsmReader:
                     if self.progress is not None and count % _PROGRESS_EVERY == 0:
                         self.progress(position(), size, description)
                     yield element
-        except etree.XMLSyntaxError as exc:
-            message = str(exc.msg if hasattr(exc, "msg") else exc)
-            line = exc.lineno if exc.lineno else None
-            if "Document is empty" in message or "Start tag expected" in message:
-                raise OsmParseError("no XML document found", source=name, line=line) from None
-            if "Premature end of data" in message or "EndTag" in message or stream.at_eof:
-                raise OsmParseError(f"truncated XML: {message}", source=name, line=line) from None
-            if "Invalid bytes in character encoding" in message or "not proper UTF-8" in message:
-                encoding = (context.docinfo.encoding if hasattr(context, "docinfo") else None) or "UTF-8"
-                raise OsmParseError(
-                    f"wrong encoding: the bytes are not valid {encoding} as the file declares ({message})",
-                    source=name,
-                    line=line,
-                ) from None
-            raise OsmParseError(f"malformed XML: {message}", source=name, line=line) from None
+        except XMLSyntaxError as exc:
+            raise xml_error(exc, stream, name) from None
         except (EOFError, OSError) as exc:
             # gzip/bz2 raise these for truncated or corrupt archives.
             raise OsmParseError(f"truncated or corrupt compressed data: {exc}", source=name) from None
@@ -378,7 +293,7 @@ class OsmReader:
 
     # -- PBF ---------------------------------------------------------------------------------
 
-    def _iter_pbf(self, stream: _PrefixedStream) -> Iterator[Element]:
+    def _iter_pbf(self, stream: PrefixedStream) -> Iterator[Element]:
         if isinstance(self.source, (str, os.PathLike)) and os.fspath(self.source) != "-":
             yield from self._read_pbf_file(os.fspath(self.source))
             return
