@@ -113,6 +113,7 @@ class NavGraph:
     barrier: NDArray[np.int16]
     curb: NDArray[np.float32]
     node_closure: NDArray[np.int32]
+    crossing: NDArray[np.uint8]
     indptr: NDArray[np.int64]
     target: NDArray[np.int32]
     highway: NDArray[np.int16]
@@ -122,12 +123,14 @@ class NavGraph:
     hazard: NDArray[np.float32]
     edge_closure: NDArray[np.int32]
     edge_kind: NDArray[np.uint8]
+    way_name: NDArray[np.int32]
     length: NDArray[np.float64]
     phi: NDArray[np.float32]
     side: NDArray[np.int8]
     highway_names: list[str]
     surface_names: list[str]
     barrier_names: list[str]
+    way_names: list[str]
     closures: list[Closure] = field(default_factory=list)
     origin: tuple[float, float] = (0.0, 0.0)
     meta: dict[str, Any] = field(default_factory=dict)
@@ -267,6 +270,9 @@ def build_graph(
     barrier: ArrayLike | None = None,
     curb: ArrayLike | None = None,
     node_closure: ArrayLike | None = None,
+    crossing: ArrayLike | None = None,
+    way_name: ArrayLike | None = None,
+    way_names: list[str] | None = None,
     closures: list[Closure] | None = None,
     origin: tuple[float, float] | None = None,
     meta: dict[str, Any] | None = None,
@@ -306,6 +312,7 @@ def build_graph(
         "hazard": _f32(hazard),
         "edge_closure": np.ascontiguousarray(edge_closure, dtype=np.int32),
         "edge_kind": np.ascontiguousarray(edge_kind, dtype=np.uint8),
+        "way_name": np.ascontiguousarray(way_name if way_name is not None else np.zeros(e), dtype=np.int32),
     }
     for label, arr in edge_arrays.items():
         if arr.shape[0] != e:
@@ -337,6 +344,7 @@ def build_graph(
         barrier=np.ascontiguousarray(barrier if barrier is not None else np.zeros(n), dtype=np.int16),
         curb=_f32(curb if curb is not None else np.full(n, np.nan)),
         node_closure=np.ascontiguousarray(node_closure if node_closure is not None else np.full(n, -1), dtype=np.int32),
+        crossing=np.ascontiguousarray(crossing if crossing is not None else np.zeros(n), dtype=np.uint8),
         indptr=indptr,
         target=target,
         length=length,
@@ -345,6 +353,7 @@ def build_graph(
         highway_names=list(highway_names),
         surface_names=list(surface_names),
         barrier_names=list(barrier_names),
+        way_names=list(way_names) if way_names else [""],
         closures=list(closures or []),
         origin=(float(origin[0]), float(origin[1])),
         meta=dict(meta or {}),
@@ -356,9 +365,9 @@ def build_graph(
 # -- the .npz format -----------------------------------------------------------------------
 
 _ARRAYS = (
-    "node_id", "lat", "lon", "x", "y", "kind", "anchor", "barrier", "curb", "node_closure",
+    "node_id", "lat", "lon", "x", "y", "kind", "anchor", "barrier", "curb", "node_closure", "crossing",
     "indptr", "target", "highway", "surface", "width", "slope", "hazard", "edge_closure",
-    "edge_kind", "length", "phi", "side",
+    "edge_kind", "way_name", "length", "phi", "side",
 )  # fmt: skip
 
 
@@ -373,6 +382,7 @@ def save_graph(graph: NavGraph, target: PathLike) -> None:
         "highway_names": graph.highway_names,
         "surface_names": graph.surface_names,
         "barrier_names": graph.barrier_names,
+        "way_names": graph.way_names,
         "closures": [c.to_dict() for c in graph.closures],
         "meta": graph.meta,
     }
@@ -419,6 +429,7 @@ def load_graph(source: PathLike) -> NavGraph:
         highway_names=list(header["highway_names"]),
         surface_names=list(header["surface_names"]),
         barrier_names=list(header["barrier_names"]),
+        way_names=list(header["way_names"]),
         closures=[Closure.from_dict(c) for c in header.get("closures", [])],
         origin=(float(header["origin"][0]), float(header["origin"][1])),
         meta=dict(header.get("meta", {})),
@@ -465,6 +476,7 @@ def geojson_from_graph(graph: NavGraph) -> dict[str, Any]:
             "kind": kinds[int(graph.edge_kind[e])],
             "highway": graph.highway_names[int(graph.highway[e])] or None,
             "surface": graph.surface_names[int(graph.surface[e])] or None,
+            "name": graph.way_names[int(graph.way_name[e])] or None,
             "width": isfinite_or_none(float(graph.width[e])),
             "slope": isfinite_or_none(float(graph.slope[e])),
             "hazard": isfinite_or_none(float(graph.hazard[e])),

@@ -160,6 +160,7 @@ class Network:
     barrier: NDArray[np.int16]
     curb: NDArray[np.float32]
     node_closure: NDArray[np.int32]
+    crossing: NDArray[np.uint8]
     a: NDArray[np.int64]
     b: NDArray[np.int64]
     highway: NDArray[np.int16]
@@ -168,9 +169,11 @@ class Network:
     slope: NDArray[np.float32]  # in the a → b direction
     hazard: NDArray[np.float32]
     closure: NDArray[np.int32]
+    name: NDArray[np.int32]
     highway_names: list[str]
     surface_names: list[str]
     barrier_names: list[str]
+    name_names: list[str]
     closures: list[Closure]
     report: MeshReport
 
@@ -216,6 +219,8 @@ def network_from_osm(data: OsmData, *, config: MeshConfig = MeshConfig()) -> Net
     highway_names = ["", *ALLOWED_HIGHWAY]
     surface_names = ["", *ALLOWED_SURFACE]
     barrier_names = [""]
+    name_names = [""]
+    name_index = {"": 0}
     closures: list[Closure] = []
     closure_index: dict[Closure, int] = {}
 
@@ -232,7 +237,7 @@ def network_from_osm(data: OsmData, *, config: MeshConfig = MeshConfig()) -> Net
     outside: set[int] = set()
     seg_a: list[int] = []
     seg_b: list[int] = []
-    attr_rows: list[tuple[int, int, float, float, float, int]] = []
+    attr_rows: list[tuple[int, int, float, float, float, int, int]] = []
     seen_pairs: set[tuple[int, int]] = set()
     area = config.area
 
@@ -265,7 +270,11 @@ def network_from_osm(data: OsmData, *, config: MeshConfig = MeshConfig()) -> Net
             surface_names.append(surface_value)
         surface = surface_names.index(surface_value)
         closure = closure_code(_closure_from_tags(tags, f"way {way.id}"))
-        row = (highway, surface, values["width"], values["slope"], values["hazard"], closure)
+        way_name = tags.get("name", "")
+        if way_name not in name_index:
+            name_index[way_name] = len(name_names)
+            name_names.append(way_name)
+        row = (highway, surface, values["width"], values["slope"], values["hazard"], closure, name_index[way_name])
         refs = way.nodes
         for i in range(len(refs) - 1):
             u, v = refs[i], refs[i + 1]
@@ -291,10 +300,13 @@ def network_from_osm(data: OsmData, *, config: MeshConfig = MeshConfig()) -> Net
     barrier = np.zeros(n, dtype=np.int16)
     curb = np.full(n, np.nan, dtype=np.float32)
     node_closure = np.full(n, -1, dtype=np.int32)
+    crossing = np.zeros(n, dtype=np.uint8)
     for i, node_id in enumerate(node_ids.tolist()):
         tags = nodes[node_id].tags
         if not tags:
             continue
+        if tags.get("highway") == "crossing" or tags.get("crossing", "no") != "no":
+            crossing[i] = 1
         value = tags.get("barrier")
         if value:
             if value not in barrier_names:
@@ -315,6 +327,7 @@ def network_from_osm(data: OsmData, *, config: MeshConfig = MeshConfig()) -> Net
         barrier=barrier,
         curb=curb,
         node_closure=node_closure,
+        crossing=crossing,
         a=np.array(seg_a, dtype=np.int64),
         b=np.array(seg_b, dtype=np.int64),
         highway=rows[:, 0].astype(np.int16),
@@ -323,9 +336,11 @@ def network_from_osm(data: OsmData, *, config: MeshConfig = MeshConfig()) -> Net
         slope=rows[:, 3].astype(np.float32),
         hazard=rows[:, 4].astype(np.float32),
         closure=rows[:, 5].astype(np.int32),
+        name=rows[:, 6].astype(np.int32),
         highway_names=highway_names,
         surface_names=surface_names,
         barrier_names=barrier_names,
+        name_names=name_names,
         closures=closures,
         report=report,
     )
@@ -385,6 +400,7 @@ def interpolate_network(net: Network, *, threshold_m: float, next_id: int) -> tu
         barrier=np.concatenate([net.barrier, np.zeros(total, dtype=np.int16)]),
         curb=np.concatenate([net.curb, np.full(total, np.nan, dtype=np.float32)]),
         node_closure=np.concatenate([net.node_closure, np.full(total, -1, dtype=np.int32)]),
+        crossing=np.concatenate([net.crossing, np.zeros(total, dtype=np.uint8)]),
         a=chain_a,
         b=chain_b,
         highway=net.highway[seg_of_part],
@@ -393,9 +409,11 @@ def interpolate_network(net: Network, *, threshold_m: float, next_id: int) -> tu
         slope=net.slope[seg_of_part],
         hazard=net.hazard[seg_of_part],
         closure=net.closure[seg_of_part],
+        name=net.name[seg_of_part],
         highway_names=net.highway_names,
         surface_names=net.surface_names,
         barrier_names=net.barrier_names,
+        name_names=net.name_names,
         closures=net.closures,
         report=net.report,
     )
@@ -542,11 +560,12 @@ def mesh_network(net: Network, *, config: MeshConfig, next_id: int) -> NavGraph:
     node_ids = np.concatenate([net.node_id, np.arange(next_id, next_id + n_lane, dtype=np.int64)])
     anchor = np.concatenate([np.arange(n, dtype=np.int64), lane_src])
     kind = np.concatenate([net.kind, np.full(n_lane, NODE_LANE, dtype=np.uint8)])
-    # lane nodes inherit kerbs and closures of their centreline node (they span the whole
-    # cross-section), not barriers (a bollard is a point the lanes pass by)
+    # lane nodes inherit kerbs, crossings and closures of their centreline node (they span the
+    # whole cross-section), not barriers (a bollard is a point the lanes pass by)
     barrier = np.concatenate([net.barrier, np.zeros(n_lane, dtype=np.int16)])
     curb = np.concatenate([net.curb, net.curb[lane_src]])
     node_closure = np.concatenate([net.node_closure, net.node_closure[lane_src]])
+    crossing = np.concatenate([net.crossing, net.crossing[lane_src]])
     graph = build_graph(
         name=config.name,
         version=config.version,
@@ -558,6 +577,7 @@ def mesh_network(net: Network, *, config: MeshConfig, next_id: int) -> NavGraph:
         barrier=barrier,
         curb=curb,
         node_closure=node_closure,
+        crossing=crossing,
         src=e_src,
         dst=e_dst,
         highway=net.highway[seg],
@@ -567,9 +587,11 @@ def mesh_network(net: Network, *, config: MeshConfig, next_id: int) -> NavGraph:
         hazard=net.hazard[seg],
         edge_closure=net.closure[seg],
         edge_kind=e_kind,
+        way_name=net.name[seg],
         highway_names=net.highway_names,
         surface_names=net.surface_names,
         barrier_names=net.barrier_names,
+        way_names=net.name_names,
         closures=net.closures,
         origin=(frame.lat0, frame.lon0),
     )

@@ -19,8 +19,10 @@ the prototype's files, which have fewer attributes)::
 - Node children: ``barrier`` (text), ``curb`` (metres), ``closed`` (a closure:
   attributes ``reason``, ``from``, ``until``, ``id``; times in ISO 8601 UTC).
 - ``nd`` children, per directed neighbour: ``highway``, ``surface``, ``width``,
-  ``slope`` (degrees, signed in the direction of the ``nd``), ``hazard``, and
-  ``closed`` like on nodes. Missing values are left out.
+  ``slope`` (degrees, signed in the direction of the ``nd``), ``hazard``, ``name``
+  (the way's name, for instructions) and ``closed`` like on nodes. Missing values
+  are left out. ``crossing`` (``yes``) on a node marks a street crossing. Readers
+  of the original system skip the children they do not know.
 """
 
 from __future__ import annotations
@@ -123,6 +125,7 @@ def write_nav(graph: NavGraph, target: PathLike | None) -> None:
 def _write_nav_stream(graph: NavGraph, out: BinaryIO, *, block: int = 50_000) -> None:
     highway = np.array([f"<highway>{_esc(n)}</highway>" if n else "" for n in graph.highway_names], dtype=object)
     surface = np.array([f"<surface>{_esc(n)}</surface>" if n else "" for n in graph.surface_names], dtype=object)
+    names = np.array([f"<name>{_esc(n)}</name>" if n else "" for n in graph.way_names], dtype=object)
     closures = [_closure_xml(c) for c in graph.closures]
     barrier_names = [f"    <barrier>{_esc(n)}</barrier>\n" if n else "" for n in graph.barrier_names]
     out.write(
@@ -140,14 +143,15 @@ def _write_nav_stream(graph: NavGraph, out: BinaryIO, *, block: int = 50_000) ->
         e0, e1 = int(graph.indptr[first]), int(graph.indptr[last])
         edges = slice(e0, e1)
         nds = [
-            f"    <nd ref='{ref}'>{h}{s}{w}{sl}{hz}{closures[c] if c >= 0 else ''}</nd>\n"
-            for ref, h, s, w, sl, hz, c in zip(
+            f"    <nd ref='{ref}'>{h}{s}{w}{sl}{hz}{nm}{closures[c] if c >= 0 else ''}</nd>\n"
+            for ref, h, s, w, sl, hz, nm, c in zip(
                 all_ids[graph.target[edges]].tolist(),
                 highway[graph.highway[edges]],
                 surface[graph.surface[edges]],
                 _formatted(graph.width[edges], "width"),
                 _formatted(graph.slope[edges], "slope"),
                 _formatted(graph.hazard[edges], "hazard"),
+                names[graph.way_name[edges]],
                 graph.edge_closure[edges].tolist(),
                 strict=True,
             )
@@ -160,6 +164,7 @@ def _write_nav_stream(graph: NavGraph, out: BinaryIO, *, block: int = 50_000) ->
         barriers = graph.barrier[first:last].tolist()
         curbs = graph.curb[first:last].tolist()
         node_closure = graph.node_closure[first:last].tolist()
+        crossing = graph.crossing[first:last].tolist()
         indptr = (graph.indptr[first : last + 1] - e0).tolist()
         chunk: list[str] = []
         for i, node_id in enumerate(ids):
@@ -169,6 +174,8 @@ def _write_nav_stream(graph: NavGraph, out: BinaryIO, *, block: int = 50_000) ->
                 chunk.append(barrier_names[barriers[i]])
             if curbs[i] == curbs[i]:  # not NaN
                 chunk.append(f"    <curb>{format_number(curbs[i])}</curb>\n")
+            if crossing[i]:
+                chunk.append("    <crossing>yes</crossing>\n")
             if node_closure[i] >= 0:
                 chunk.append(f"    {closures[node_closure[i]]}\n")
             chunk.extend(nds[indptr[i] : indptr[i + 1]])
@@ -255,6 +262,9 @@ def read_nav(source: PathLike | BinaryIO, *, name: str | None = None) -> NavGrap
     e_slope: list[float] = []
     e_hazard: list[float] = []
     e_closure: list[int] = []
+    e_name: list[int] = []
+    crossing: list[int] = []
+    name_names, nm_index = [""], {"": 0}
     highway_names, surface_names, barrier_names = [""], [""], [""]
     hw_index, sf_index, br_index = {"": 0}, {"": 0}, {"": 0}
     closures: list[Closure] = []
@@ -284,7 +294,7 @@ def read_nav(source: PathLike | BinaryIO, *, name: str | None = None) -> NavGrap
                     raise NavParseError(f"node {ids[-1]}: coordinates out of range", source=label, line=line)
                 pid = elem.get("pid")
                 pids.append(_int(pid, f"node {ids[-1]} pid", label, line) if pid else None)
-                b, c, nc = 0, nan, -1
+                b, c, nc, cr = 0, nan, -1, 0
                 for child in elem:
                     tag = child.tag
                     if tag == "nd":
@@ -297,6 +307,7 @@ def read_nav(source: PathLike | BinaryIO, *, name: str | None = None) -> NavGrap
                         e_width.append(_optional_float(values.get("width"), label))
                         e_slope.append(_optional_float(values.get("slope"), label))
                         e_hazard.append(_optional_float(values.get("hazard"), label))
+                        e_name.append(_code(name_names, nm_index, _text(values.get("name"))))
                         closed = values.get("closed")
                         e_closure.append(_closure(closed, closures, closure_index, label) if closed is not None else -1)
                     elif tag == "barrier":
@@ -305,7 +316,10 @@ def read_nav(source: PathLike | BinaryIO, *, name: str | None = None) -> NavGrap
                         c = _float(child.text, f"node {ids[-1]} curb", label, child.sourceline)
                     elif tag == "closed":
                         nc = _closure(child, closures, closure_index, label)
+                    elif tag == "crossing":
+                        cr = 0 if (child.text or "").strip() == "no" else 1
                 barrier.append(b)
+                crossing.append(cr)
                 curb.append(c)
                 node_closure.append(nc)
                 elem.clear()
@@ -352,6 +366,7 @@ def read_nav(source: PathLike | BinaryIO, *, name: str | None = None) -> NavGrap
         barrier=barrier,
         curb=curb,
         node_closure=node_closure,
+        crossing=crossing,
         src=src,
         dst=dst,
         highway=e_highway,
@@ -361,6 +376,8 @@ def read_nav(source: PathLike | BinaryIO, *, name: str | None = None) -> NavGrap
         hazard=e_hazard,
         edge_closure=e_closure,
         edge_kind=edge_kind,
+        way_name=e_name,
+        way_names=name_names,
         highway_names=highway_names,
         surface_names=surface_names,
         barrier_names=barrier_names,
