@@ -72,7 +72,10 @@ def test_mesh_errors_are_one_line(tmp_path: Path, run_sgd) -> None:
     raw = tmp_path / "raw.osm"
     write_osm(osm_from_sketch(*T_JUNCTION, augmented=False), raw)
     result = run_sgd("mesh", str(raw), "-o", "x.nav")
-    assert (result.returncode, result.stderr) == (1, "sgd: error: no walkable highway ways in the input (highway must be one of footway, service, living_street, residential, steps)\n")
+    assert (result.returncode, result.stderr) == (
+        1,
+        "sgd: error: no walkable highway ways in the input (highway must be one of footway, service, living_street, residential, steps)\n",
+    )
     result = run_sgd("mesh", str(raw), "-o", "x.nav", "--plot", "x.jpg")
     assert (result.returncode, result.stderr) == (1, "sgd: error: plot: 'x.jpg' must end in .png or .svg\n")
     result = run_sgd("mesh", str(raw), "--format", "npz")

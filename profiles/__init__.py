@@ -1,0 +1,1 @@
+"""The built-in user profiles, as YAML data (installed as the package ``sgd.builtin_profiles``)."""

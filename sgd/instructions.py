@@ -1,0 +1,285 @@
+"""Turn-by-turn instructions a blind user can follow, in English and German.
+
+The route is projected onto the centrelines (each node → its centreline node), then
+walked: a turn is announced where the direction changes by 30° or more (slight below
+45°, sharp above 120°, "turn around" above 165°); where the way's name changes; and
+at what a blind walker must know about: a change of surface, a kerb (with its height),
+a bollard or other barrier on the way (passed on the side the route takes), steps and
+street crossings. Each instruction says how far it is from the previous one
+("After 35 m, turn right onto Berliner Tor."), and the last one is the arrival.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from .errors import ParameterError
+from .graph import EDGE_CENTRE, NavGraph
+
+if TYPE_CHECKING:
+    from .route import Route
+
+__all__ = ["LANGUAGES", "Instruction", "format_duration", "instructions_for_route", "text_for"]
+
+LANGUAGES = ("en", "de")
+
+_TEXT: dict[str, dict[str, str]] = {
+    "en": {
+        "title": "Route to {dest} (profile {profile})",
+        "figures": "{length} m, about {duration} at {speed} m/s; cost {cost}; {right} % on the right half of the way",
+        "depart": "Start heading {compass}{onto}.",
+        "onto": " on {name}",
+        "turn": "{after}turn {modifier}{onto}.",
+        "onto_turn": " onto {name}",
+        "continue": "{after}continue straight{onto}.",
+        "onto_continue": " onto {name}",
+        "around": "{after}turn around{onto}.",
+        "surface": "{after}the surface changes to {surface}.",
+        "kerb": "{after}kerb of {height} cm.",
+        "barrier": "{after}{barrier} in the way; keep {side}.",
+        "steps": "{after}steps.",
+        "crossing": "{after}street crossing.",
+        "arrive": "{after}you have arrived at {dest}.",
+        "after": "After {distance} m, ",
+        "now": "Then ",
+        "left": "left",
+        "right": "right",
+        "slight left": "slightly left",
+        "slight right": "slightly right",
+        "sharp left": "sharp left",
+        "sharp right": "sharp right",
+        "minutes": "{n} min",
+        "seconds": "{n} s",
+    },
+    "de": {
+        "title": "Route nach {dest} (Profil {profile})",
+        "figures": "{length} m, etwa {duration} bei {speed} m/s; Kosten {cost}; {right} % auf der rechten Wegseite",
+        "depart": "Starten Sie in Richtung {compass}{onto}.",
+        "onto": " auf {name}",
+        "turn": "{after}{modifier} abbiegen{onto}.",
+        "onto_turn": " in {name}",
+        "continue": "{after}geradeaus weiter{onto}.",
+        "onto_continue": " auf {name}",
+        "around": "{after}umkehren{onto}.",
+        "surface": "{after}wechselt der Belag zu {surface}.",
+        "kerb": "{after}Bordstein, {height} cm.",
+        "barrier": "{after}{barrier} im Weg, {side} halten.",
+        "steps": "{after}Treppe.",
+        "crossing": "{after}Straßenüberquerung.",
+        "arrive": "{after}haben Sie {dest} erreicht.",
+        "after": "Nach {distance} m ",
+        "now": "Dann ",
+        "left": "links",
+        "right": "rechts",
+        "slight left": "leicht links",
+        "slight right": "leicht rechts",
+        "sharp left": "scharf links",
+        "sharp right": "scharf rechts",
+        "minutes": "{n} min",
+        "seconds": "{n} s",
+    },
+}
+_COMPASS = {
+    "en": ["north", "north-east", "east", "south-east", "south", "south-west", "west", "north-west"],
+    "de": ["Norden", "Nordosten", "Osten", "Südosten", "Süden", "Südwesten", "Westen", "Nordwesten"],
+}
+_SURFACE = {
+    "en": {
+        "asphalt": "asphalt",
+        "paving_stones": "paving stones",
+        "compacted": "compacted gravel",
+        "gravel": "gravel",
+        "cobblestone": "cobblestones",
+        "sand": "sand",
+    },
+    "de": {
+        "asphalt": "Asphalt",
+        "paving_stones": "Pflaster",
+        "compacted": "wassergebundene Decke",
+        "gravel": "Kies",
+        "cobblestone": "Kopfsteinpflaster",
+        "sand": "Sand",
+    },
+}
+_BARRIER = {
+    "en": {"bollard": "a bollard", "lift_gate": "a barrier gate", "tree": "a tree"},
+    "de": {"bollard": "Poller", "lift_gate": "Schranke", "tree": "Baum"},
+}
+_HIGHWAY = {
+    "en": {
+        "footway": "the footway",
+        "service": "the service road",
+        "living_street": "the living street",
+        "residential": "the street",
+        "steps": "the steps",
+    },
+    "de": {
+        "footway": "dem Fußweg",
+        "service": "der Zufahrt",
+        "living_street": "der Spielstraße",
+        "residential": "der Straße",
+        "steps": "der Treppe",
+    },
+}
+
+
+def text_for(lang: str) -> dict[str, str]:
+    """The phrase table of a language."""
+    if lang not in _TEXT:
+        raise ParameterError(f"lang: {lang!r} is not one of {', '.join(LANGUAGES)}")
+    return _TEXT[lang]
+
+
+def format_duration(seconds: float, *, lang: str = "en") -> str:
+    t = text_for(lang)
+    if seconds < 90:
+        return t["seconds"].format(n=round(seconds))
+    return t["minutes"].format(n=round(seconds / 60))
+
+
+@dataclass(frozen=True, slots=True)
+class Instruction:
+    type: str
+    distance_m: float  # since the previous instruction
+    at_m: float  # from the start
+    node: int
+    lat: float
+    lon: float
+    modifier: str | None
+    text: str
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "type": self.type,
+            "distance_m": round(self.distance_m, 1),
+            "at_m": round(self.at_m, 1),
+            "node": self.node,
+            "lat": self.lat,
+            "lon": self.lon,
+            "modifier": self.modifier,
+            "text": self.text,
+        }
+
+
+def _round_distance(metres: float) -> int:
+    if metres < 10:
+        return max(1, round(metres))
+    return int(5 * round(metres / 5))
+
+
+def _angle(g: NavGraph, a: int, b: int) -> float:
+    return math.atan2(float(g.y[b] - g.y[a]), float(g.x[b] - g.x[a]))
+
+
+def _modifier(turn_deg: float) -> str | None:
+    size = abs(turn_deg)
+    side = "left" if turn_deg > 0 else "right"
+    if size < 30:
+        return None
+    if size < 45:
+        return f"slight {side}"
+    if size <= 120:
+        return side
+    if size <= 165:
+        return f"sharp {side}"
+    return "around"
+
+
+def instructions_for_route(route: Route, *, lang: str = "en") -> list[Instruction]:
+    """The instructions of a route (see the module docstring)."""
+    t = text_for(lang)
+    g = route.graph
+    path = route.path
+    anchors = [int(g.anchor[i]) for i in path]
+    # the walk along the centrelines, with the path position where each centre node is reached
+    centre: list[int] = []
+    reached_at: list[float] = []
+    side_at: list[int] = []
+    travelled = 0.0
+    for k, a in enumerate(anchors):
+        if k > 0:
+            travelled += float(g.length[route.edges[k - 1]])
+        if not centre or centre[-1] != a:
+            centre.append(a)
+            reached_at.append(travelled)
+            side_at.append(int(g.side[route.edges[k - 1]]) if k > 0 else 0)
+    total = route.length_m
+    out: list[Instruction] = []
+    last_at = 0.0
+
+    def emit(kind: str, index: int, at: float, mod: str | None, template: str, **values: str) -> None:
+        nonlocal last_at
+        distance = at - last_at
+        after = t["after"].format(distance=_round_distance(distance)) if distance >= 1.0 else t["now"]
+        text = t[template].format(after=after, **values)
+        text = text[0].upper() + text[1:]
+        node = centre[index] if index < len(centre) else centre[-1]
+        out.append(
+            Instruction(kind, distance, at, int(g.node_id[node]), float(g.lat[node]), float(g.lon[node]), mod, text)
+        )
+        last_at = at
+
+    def edge_between(a: int, b: int) -> int:
+        e = g.edge_index(a, b)
+        if e >= 0 and g.edge_kind[e] == EDGE_CENTRE:
+            return e
+        return -1
+
+    def name_of(e: int) -> str:
+        return g.way_names[int(g.way_name[e])] if e >= 0 else ""
+
+    def onto(e: int, key: str) -> str:
+        name = name_of(e)
+        if name:
+            return t[key].format(name=name)
+        highway = g.highway_names[int(g.highway[e])] if e >= 0 else ""
+        label = _HIGHWAY[lang].get(highway)
+        return t[key].format(name=label) if label and key == "onto" else ""
+
+    if len(centre) < 2:
+        emit("arrive", 0, total, None, "arrive", dest=route.dest.label)
+        return out
+    first = edge_between(centre[0], centre[1])
+    bearing = (90.0 - math.degrees(_angle(g, centre[0], centre[1]))) % 360.0
+    emit(
+        "depart",
+        0,
+        0.0,
+        None,
+        "depart",
+        compass=_COMPASS[lang][int((bearing + 22.5) // 45) % 8],
+        onto=onto(first, "onto"),
+    )
+    surface = int(g.surface[first]) if first >= 0 else -1
+    for i in range(1, len(centre) - 1):
+        a, b, c = centre[i - 1], centre[i], centre[i + 1]
+        at = reached_at[i]
+        e_in, e_out = edge_between(a, b), edge_between(b, c)
+        turn = math.degrees((_angle(g, b, c) - _angle(g, a, b) + math.pi) % (2 * math.pi) - math.pi)
+        modifier = _modifier(turn)
+        if g.curb[b] == g.curb[b] and g.curb[b] > 0:
+            emit("kerb", i, at, None, "kerb", height=f"{g.curb[b] * 100:.0f}")
+        if g.barrier[b]:
+            name = g.barrier_names[int(g.barrier[b])]
+            side = "left" if side_at[i + 1 if i + 1 < len(side_at) else i] > 0 else "right"
+            emit("barrier", i, at, None, "barrier", barrier=_BARRIER[lang].get(name, name), side=t[side])
+        if g.crossing[b]:
+            emit("crossing", i, at, None, "crossing")
+        if modifier == "around":
+            emit("turn", i, at, "around", "around", onto=onto(e_out, "onto_turn"))
+        elif modifier is not None:
+            emit("turn", i, at, modifier, "turn", modifier=t[modifier], onto=onto(e_out, "onto_turn"))
+        elif e_in >= 0 and e_out >= 0 and name_of(e_out) and name_of(e_out) != name_of(e_in):
+            emit("continue", i, at, "straight", "continue", onto=onto(e_out, "onto_continue"))
+        if e_out >= 0:
+            if g.highway_names[int(g.highway[e_out])] == "steps" and (e_in < 0 or g.highway[e_in] != g.highway[e_out]):
+                emit("steps", i, at, None, "steps")
+            new_surface = int(g.surface[e_out])
+            if surface >= 0 and new_surface != surface and g.surface_names[new_surface]:
+                label = _SURFACE[lang].get(g.surface_names[new_surface], g.surface_names[new_surface])
+                emit("surface", i, at, None, "surface", surface=label)
+            surface = new_surface
+    emit("arrive", len(centre) - 1, total, None, "arrive", dest=route.dest.label)
+    return out
