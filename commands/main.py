@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from . import fetch, mesh
+from . import fetch, mesh, route
 from .common import configure_logging
 
 app = typer.Typer(
@@ -23,6 +23,7 @@ app = typer.Typer(
 # Only subcommands that work are registered (``sgd --help`` lists exactly these).
 app.command("fetch", no_args_is_help=False)(fetch.fetch)
 app.command("mesh", no_args_is_help=True)(mesh.mesh)
+app.command("route", no_args_is_help=True)(route.route)
 
 
 def _version(value: bool) -> None:

@@ -542,7 +542,9 @@ class Router:
                     reason = g.closures[index].reason or "closed"
                     if reason not in reasons:
                         reasons.append(reason)
-            obstacle = (blocked_nodes is not None and blocked_nodes[v]) or (blocked_edges is not None and blocked_edges[e])
+            obstacle = (blocked_nodes is not None and blocked_nodes[v]) or (
+                blocked_edges is not None and blocked_edges[e]
+            )
             if obstacle and "reported obstacle" not in reasons:
                 reasons.append("reported obstacle")
         return ", ".join(reasons) or "closures or obstacles"

@@ -1,0 +1,112 @@
+"""``sgd route``: a personalised, right-keeping route to a street address."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal
+
+import typer
+
+from .common import OutputOption, PlotOption, emit_json, emit_text
+
+RouteFormat = Literal["text", "json", "geojson", "gpx"]
+
+
+def route(
+    dest: Annotated[
+        str | None,
+        typer.Argument(
+            help="Destination: an address ('Berliner Tor 21'), lat,lon, or a node id.",
+            metavar="DEST",
+            show_default=False,
+        ),
+    ] = None,
+    start: Annotated[
+        str | None, typer.Option("--from", help="Start: lat,lon, a node id or an address.", metavar="START")
+    ] = None,
+    map: Annotated[
+        Path | None,
+        typer.Option(
+            "--map",
+            help="A .npz graph, a .nav file or an augmented .osm (default: the embedded Lohmühlenpark).",
+            metavar="MAP",
+        ),
+    ] = None,
+    addresses: Annotated[
+        Path | None,
+        typer.Option("--addresses", help="Address list (.adr or .json) to use instead of the map's.", metavar="FILE"),
+    ] = None,
+    profile: Annotated[str, typer.Option("--profile", help="The user profile.", metavar="NAME")] = "default",
+    profiles: Annotated[
+        list[Path] | None,
+        typer.Option(
+            "--profiles",
+            help="More profiles: a YAML file, a directory of them, or the thesis's users XML (repeatable).",
+            metavar="FILE|DIR",
+        ),
+    ] = None,
+    list_profiles: Annotated[bool, typer.Option("--list-profiles", help="List the profiles and exit.")] = False,
+    format: Annotated[RouteFormat, typer.Option("--format", help="text, json, geojson or gpx.")] = "text",
+    lang: Annotated[Literal["en", "de"], typer.Option("--lang", help="Language of the instructions.")] = "en",
+    max_snap: Annotated[
+        float,
+        typer.Option("--max-snap", help="Refuse a start/destination farther than this from the map (m, P-2).", min=0.0),
+    ] = 5.0,
+    at: Annotated[
+        str | None,
+        typer.Option(
+            "--at", help="When the route is walked (ISO 8601; closures are checked then). Default: now.", metavar="TIME"
+        ),
+    ] = None,
+    plot: PlotOption = None,
+    output: OutputOption = "-",
+) -> None:
+    """Plan a route that suits the user: surfaces, kinds of way, slopes, kerbs, steps; keeps right.
+
+    Without --map the embedded Lohmühlenpark map is used, so this works right after install:
+    sgd route "Berliner Tor 21" --from 53.5537574,10.0240248
+    """
+    from sgd.errors import ParameterError
+    from sgd.profiles import builtin_profiles, load_profiles
+
+    profile_set = builtin_profiles()
+    if profiles:
+        profile_set = load_profiles(*profiles, base=profile_set)
+    if list_profiles:
+        if format == "json":
+            emit_json([p.to_dict() for p in profile_set], output)
+        else:
+            emit_text("\n".join(f"{p.name:20s} {p.description}" for p in profile_set), output)
+        return
+    if dest is None:
+        raise ParameterError("DEST: give a destination (an address, lat,lon or a node id)")
+    if start is None:
+        raise ParameterError("--from: give the start (lat,lon, a node id or an address)")
+    when = None
+    if at is not None:
+        from sgd.navfile import parse_iso_time
+
+        try:
+            when = parse_iso_time(at)
+        except ValueError:
+            raise ParameterError(f"--at: {at!r} is not an ISO 8601 time (e.g. 2026-12-13T08:00:00Z)") from None
+    if plot is not None:
+        from sgd.plotting import plot_format
+
+        plot_format(plot)
+    from sgd.maps import load_map
+    from sgd.routing import Router
+
+    loaded = load_map(map, addresses=addresses)
+    router = Router(loaded.graph, profiles=profile_set, addresses=loaded.addresses)
+    result = router.route(dest, start=start, profile=profile, at=when, max_snap_m=max_snap)
+    if format == "json":
+        emit_json(result.to_json(lang=lang), output)
+    elif format == "geojson":
+        emit_json(result.to_geojson(lang=lang), output)
+    elif format == "gpx":
+        emit_text(result.to_gpx(lang=lang), output)
+    else:
+        emit_text(result.summary_text(lang=lang), output)
+    if plot is not None:
+        result.plot(plot)
