@@ -1,0 +1,114 @@
+"""What every device codec shares: reject bookkeeping and incremental line framing.
+
+A codec is pure: ``feed(data, t_host)`` takes any chunk of bytes as it came off the
+wire (one byte, half a line, ten lines glued together) and returns the messages
+completed by it. Input it cannot use is counted and kept (the last
+:data:`KEEP_REJECTS` pieces) in :class:`CodecStats`; a codec never raises on
+input bytes.
+"""
+
+from __future__ import annotations
+
+from collections import Counter, deque
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Protocol
+
+from .messages import Message
+
+__all__ = ["KEEP_REJECTS", "Codec", "CodecStats", "LineFramer", "Reject"]
+
+#: How many rejected pieces of input a codec keeps for inspection.
+KEEP_REJECTS = 64
+
+
+@dataclass(frozen=True, slots=True)
+class Reject:
+    """One rejected piece of input and why (``"checksum"``, ``"garbage"``, ``"json"``, …)."""
+
+    reason: str
+    data: bytes
+
+
+@dataclass
+class CodecStats:
+    """Counts of what a codec accepted and rejected, and the last rejected pieces."""
+
+    accepted: int = 0
+    rejected: int = 0
+    reasons: Counter[str] = field(default_factory=Counter)
+    last_rejects: deque[Reject] = field(default_factory=lambda: deque(maxlen=KEEP_REJECTS))
+
+    def reject(self, reason: str, data: bytes) -> None:
+        self.rejected += 1
+        self.reasons[reason] += 1
+        self.last_rejects.append(Reject(reason, bytes(data[:512])))
+
+    def as_dict(self) -> dict[str, object]:
+        return {"accepted": self.accepted, "rejected": self.rejected, "reasons": dict(self.reasons)}
+
+
+class Codec(Protocol):
+    """The interface of every decoder in :mod:`sgd.devices`."""
+
+    stats: CodecStats
+
+    def feed(self, data: bytes, t_host: float | None = None) -> list[Message]:
+        """Decode a chunk of bytes; return the messages it completed."""
+        ...
+
+
+class LineFramer:
+    """Split a byte stream into lines (LF, CR LF or a lone CR end a line), bounded in length.
+
+    A line longer than ``max_len`` is rejected as ``"too_long"`` (reported once,
+    when its end arrives or the buffer overflows) so a device that never sends a
+    newline cannot grow memory.
+
+    Parameters
+    ----------
+    stats
+        Where rejects are counted.
+    max_len
+        The longest line accepted, in bytes, without the line end.
+    """
+
+    def __init__(self, stats: CodecStats, *, max_len: int = 1024) -> None:
+        if max_len < 1:
+            raise ValueError(f"max_len must be positive, got {max_len}")
+        self._stats = stats
+        self._max = max_len
+        self._buf = bytearray()
+        self._overflow = False
+
+    def feed(self, data: bytes) -> Iterator[bytes]:
+        """Yield the complete lines in ``data`` (without line ends; empty lines skipped)."""
+        buf = self._buf
+        buf += data
+        while True:
+            lf = buf.find(b"\n")
+            cr = buf.find(b"\r")
+            ends = [i for i in (lf, cr) if i >= 0]
+            if not ends:
+                break
+            end = min(ends)
+            line = bytes(buf[:end])
+            del buf[: end + 1]
+            if self._overflow:
+                self._overflow = False
+                continue
+            if len(line) > self._max:
+                self._stats.reject("too_long", line)
+                continue
+            if line:
+                yield line
+        if len(buf) > self._max:
+            if not self._overflow:
+                self._stats.reject("too_long", bytes(buf))
+            self._overflow = True
+            buf.clear()
+
+    @property
+    def pending(self) -> bytes:
+        """The bytes of the unfinished last line."""
+        return bytes(self._buf)
