@@ -359,6 +359,13 @@ class ColaCodec:
         self._buf = bytearray()
         self._skip = False
 
+    def reset(self) -> None:
+        """Forget a partial telegram (a new connection starts afresh); it is counted as truncated."""
+        if self._buf and not self._skip:
+            self.stats.reject("truncated", bytes(self._buf))
+        self._buf.clear()
+        self._skip = False
+
     def feed(self, data: bytes, t_host: float | None = None) -> list[Message]:
         """Decode a chunk; return the telegrams it completed."""
         buf = self._buf
