@@ -86,8 +86,13 @@ class PtyPort:
         self._closed = False
         self._lock = threading.Lock()
 
-    def write(self, data: bytes) -> int:
-        """Write without blocking; bytes the pty cannot take now are dropped (and counted)."""
+    def write(self, data: bytes, *, block: bool = False) -> int:
+        """Write; bytes the pty cannot take now are dropped (and counted).
+
+        ``block``: wait (up to 5 s in all) until the reader makes room instead, for
+        replaying a file through the pty without losses.
+        """
+        deadline = time.monotonic() + 5.0
         with self._lock:
             if self._closed:
                 return 0
@@ -97,6 +102,9 @@ class PtyPort:
                 try:
                     n = os.write(self.master, view[sent:])
                 except BlockingIOError:
+                    if block and time.monotonic() < deadline:
+                        select.select([], [self.master], [], 0.05)
+                        continue
                     break
                 except OSError as exc:
                     if exc.errno in (errno.EIO, errno.EBADF):

@@ -124,6 +124,15 @@ def decode_feather_object(obj: dict[str, Any], *, t_host: float | None = None) -
     raise ValueError(f"unknown s_id {sid!r}")
 
 
+def _after_junk(line: bytes, marker: bytes, stats: CodecStats) -> bytes:
+    """A line whose start was glued to junk (a lost line end): reject the junk, keep the rest."""
+    at = line.rfind(marker)
+    if at > 0 and line[:at].strip():
+        stats.reject("garbage", line[:at])
+        return line[at:]
+    return line
+
+
 class FeatherCodec:
     """Incremental decoder of the Feather M0's JSON lines (IMU, IMU temperature, laser)."""
 
@@ -135,6 +144,7 @@ class FeatherCodec:
         """Decode a chunk; return the messages of the lines it completed."""
         out: list[Message] = []
         for line in self._lines.feed(data):
+            line = _after_junk(line, b'{"s_id"', self.stats)
             try:
                 obj = json.loads(line.decode("utf-8"), parse_constant=_reject_constant)
             except (UnicodeDecodeError, ValueError, RecursionError):

@@ -24,6 +24,7 @@ import re
 from typing import Any
 
 from .codec import CodecStats, LineFramer
+from .feather import _after_junk
 from .messages import Message, MotorReport, WheelCommand
 
 __all__ = [
@@ -96,6 +97,8 @@ class MotorCodec:
         return out
 
     def _decode(self, line: bytes, t_host: float | None) -> MotorReport | None:
+        hs = line.rfind(b"HS:")
+        line = _after_junk(line, b"HS:" if hs > line.rfind(b'{"s_id"') else b'{"s_id"', self.stats)
         if line.startswith(b"HS:"):
             m = _HS.fullmatch(line)
             if m is None:

@@ -12,6 +12,7 @@ import re
 from collections import deque
 
 from .codec import CodecStats, LineFramer
+from .feather import _after_junk
 from .messages import Message, TouchReading, TouchState
 
 __all__ = ["THRESHOLD", "WINDOW", "HandsMonitor", "TouchCodec", "encode_touch"]
@@ -61,7 +62,7 @@ class TouchCodec:
     def feed(self, data: bytes, t_host: float | None = None) -> list[Message]:
         out: list[Message] = []
         for line in self._lines.feed(data):
-            m = _LINE.fullmatch(line.strip())
+            m = _LINE.fullmatch(_after_junk(line, b"$Touch:", self.stats).strip())
             if m is None:
                 self.stats.reject("malformed", line)
                 continue
