@@ -117,17 +117,17 @@ class Link(ABC):
                 log.exception("%s: connect callback failed", self.name)
 
     def _run(self) -> None:
-        was_up = False
+        reported = False  # "unavailable" is reported once per outage, not at every retry
         while not self._stop.is_set():
             try:
                 self._open()
             except OSError as exc:
-                if not was_up:
+                if not reported:
                     self._event("unavailable", str(exc))
-                    was_up = True  # report once until it comes back
+                    reported = True
                 self._stop.wait(self.retry_s)
                 continue
-            was_up = True
+            reported = False
             self._connected_now()
             reason = self._pump()
             self._connected.clear()
@@ -135,9 +135,7 @@ class Link(ABC):
             if self._stop.is_set():
                 break
             self._event("lost", reason)
-            was_up = False
             self._stop.wait(self.retry_s)
-            was_up = True
         self._connected.clear()
         self._close_device()
         self._event("closed")
