@@ -70,7 +70,11 @@ SPEC_IMU = b'{"s_id": "bno055a", "time": 16572, "cal": 255, "acc": [0.1, -0.2, 9
 
 def test_feather_spec_lines() -> None:
     codec = FeatherCodec()
-    out = codec.feed(SPEC_IMU + b'{"s_id": "bno055b", "temp": 24}\n{"s_id": "laser1d", "range": 412, "status": 0, "peak": 3.1, "amb": 0.2}\n', t_host=5.0)
+    out = codec.feed(
+        SPEC_IMU
+        + b'{"s_id": "bno055b", "temp": 24}\n{"s_id": "laser1d", "range": 412, "status": 0, "peak": 3.1, "amb": 0.2}\n',
+        t_host=5.0,
+    )
     assert out == [
         ImuSample(16572, 255, (0.1, -0.2, 9.81), (0.0, 0.0, 1.0), (1.5, -2.0, 271.25), (20.0, -3.0, 40.0), 5.0),
         ImuTemperature(24.0, 5.0),
@@ -115,9 +119,11 @@ def test_feather_rejects(line: bytes, reason: str) -> None:
 
 
 def test_feather_round_trip_and_chunks() -> None:
-    msgs = [
-        ImuSample(i, 255, (0.01 * i, 0.0, 9.8), (0.0, 0.1, 0.0), (0.0, 0.0, float(i % 360)), None) for i in range(50)
-    ] + [LaserRange(400.0 + i, 0, 2.5, 0.1) for i in range(10)] + [ImuTemperature(24.0)]
+    msgs = (
+        [ImuSample(i, 255, (0.01 * i, 0.0, 9.8), (0.0, 0.1, 0.0), (0.0, 0.0, float(i % 360)), None) for i in range(50)]
+        + [LaserRange(400.0 + i, 0, 2.5, 0.1) for i in range(10)]
+        + [ImuTemperature(24.0)]
+    )
     data = b"".join(encode_feather(m) for m in msgs)
     assert _feed_chunks(FeatherCodec(), data) == msgs
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import queue
 import random
 import threading
@@ -107,7 +108,7 @@ def test_lidar_streams_at_15_hz() -> None:
     scans = sink.of(LidarScan)
     assert 13 <= n / elapsed <= 17
     # The device clock (time since start, µs) advances by 1/15 s per scan.
-    gaps = [b.time_since_start_us - a.time_since_start_us for a, b in zip(scans, scans[1:], strict=False)]
+    gaps = [b.time_since_start_us - a.time_since_start_us for a, b in itertools.pairwise(scans)]
     assert sum(gaps) / len(gaps) == pytest.approx(1e6 / 15, rel=0.15)
     assert all(s.scan_frequency == 0x5DC for s in scans)
 
@@ -158,7 +159,7 @@ def test_lidar_stalled_connection_counts_as_lost() -> None:
     q: queue.Queue = queue.Queue()  # a source that never delivers: the stream falls silent
     with LidarEmulator(q) as emu, LidarDriver(*emu.address, sink=sink, stall_s=0.3, retry_s=0.1):
         assert sink.wait(lambda: "lost" in sink.events(), timeout=3)
-    lost = [e for e in sink.of(DeviceEvent) if e.event == "lost"][0]
+    lost = next(e for e in sink.of(DeviceEvent) if e.event == "lost")
     assert "no data" in lost.detail
 
 
@@ -186,7 +187,7 @@ def test_motor_commands_at_10_hz_and_keep_alive_stop() -> None:
     assert zeros[0] - fresh[0] == pytest.approx(1.0, abs=0.15)
     assert fresh[0] - t_cmd < 0.15
     times = [t for t, _ in cmds]
-    periods = [b - a for a, b in zip(times, times[1:], strict=False)][:-1]
+    periods = [b - a for a, b in itertools.pairwise(times)][:-1]
     assert sum(periods) / len(periods) == pytest.approx(0.1, abs=0.02)
     # Reports arrive (10 Hz, JSON firmware) and the commands sent are in the sink too.
     reports = sink.of(MotorReport)

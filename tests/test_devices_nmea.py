@@ -315,7 +315,13 @@ def _sats(n: int) -> list[GsvSatellite]:
 def test_encoded_cycle_decodes_back(lat: float, lon: float) -> None:
     t = dt.datetime(2026, 12, 13, 10, 53, 53, 200000, tzinfo=dt.UTC)
     fix = GpsFix(t, 3, lat, lon, 15.2, 1.25, 87.5, 2, 0.9, 8)
-    sentences = encode_fix(fix, satellites=_sats(10), pdop=1.6, vdop=1.3, sentences=("RMC", "VTG", "GGA", "GSA", "GSV", "GLL", "GST", "ZDA"))
+    sentences = encode_fix(
+        fix,
+        satellites=_sats(10),
+        pdop=1.6,
+        vdop=1.3,
+        sentences=("RMC", "VTG", "GGA", "GSA", "GSV", "GLL", "GST", "ZDA"),
+    )
     for s in sentences:
         assert pynmea2.parse(s.decode().strip(), check=True) is not None
     out = NmeaCodec().feed(b"".join(sentences))
@@ -346,7 +352,10 @@ def test_gps_emulator_and_driver_with_ubx_setup() -> None:
     def source(i: int, now: float) -> GpsFix:
         return GpsFix(t0 + dt.timedelta(seconds=i / 5), 3, 53.5553, 10.0221, 12.0, 0.5, 10.0, 1, 0.9, 6)
 
-    with GpsEmulator(source, rate_hz=1.0, satellites=_sats(6)) as emu, GpsDriver(emu.path, sink=got.append, ubx_setup=True):
+    with (
+        GpsEmulator(source, rate_hz=1.0, satellites=_sats(6)) as emu,
+        GpsDriver(emu.path, sink=got.append, ubx_setup=True),
+    ):
         deadline = time.monotonic() + 5
         while emu.rate_hz != 5.0 and time.monotonic() < deadline:
             time.sleep(0.02)

@@ -385,7 +385,7 @@ class ColaCodec:
             self._skip = False
             end = buf.find(b"\x03", 1)
             restart = buf.find(b"\x02", 1)
-            if 0 < restart and (end < 0 or restart < end):
+            if restart > 0 and (end < 0 or restart < end):
                 # A new STX before the ETX: the telegram before it was cut off.
                 self.stats.reject("truncated", bytes(buf[:restart]))
                 del buf[:restart]

@@ -147,9 +147,7 @@ class GpsDriver(_SerialDriver):
         retry_s: float = 1.0,
     ) -> None:
         self._setup = setup_messages(rate_hz=rate_hz, sbas=sbas) if ubx_setup else []
-        super().__init__(
-            port, NmeaCodec(), baudrate=baudrate, name=name, sink=sink, on_raw=on_raw, retry_s=retry_s
-        )
+        super().__init__(port, NmeaCodec(), baudrate=baudrate, name=name, sink=sink, on_raw=on_raw, retry_s=retry_s)
 
     def _connected(self, link: Link) -> None:
         for msg in self._setup:
@@ -169,9 +167,7 @@ class FeatherDriver(_SerialDriver):
         name: str = "feather",
         retry_s: float = 1.0,
     ) -> None:
-        super().__init__(
-            port, FeatherCodec(), baudrate=baudrate, name=name, sink=sink, on_raw=on_raw, retry_s=retry_s
-        )
+        super().__init__(port, FeatherCodec(), baudrate=baudrate, name=name, sink=sink, on_raw=on_raw, retry_s=retry_s)
 
 
 class TouchDriver(_SerialDriver):

@@ -210,7 +210,7 @@ class SerialEmulator:
 
     def __init__(self, source: Source | None = None, *, rate_hz: float = 10.0) -> None:
         self.port = PtyPort()
-        self._pump = _Pump(self.name, source, rate_hz, self.send)
+        self._pump = _Pump(self.name, source, rate_hz, self._emit)
         self._stop = threading.Event()
         self._reader = threading.Thread(target=self._read_loop, name=f"sgd-emu-{self.name}-rx", daemon=True)
         self._started = False
@@ -262,6 +262,9 @@ class SerialEmulator:
         if isinstance(item, Iterable):
             return sum(self.send(x) for x in item)
         raise TypeError(f"{self.name} emulator cannot send {type(item).__name__}")
+
+    def _emit(self, item: Any) -> None:
+        self.send(item)
 
     def encode(self, msg: Message) -> bytes:
         """Bytes of one message as the device sends it."""

@@ -2,7 +2,8 @@
 
 USB serial 115200 8N1, one JSON object per line (SPEC §9.1)::
 
-    {"s_id": "bno055a", "time": 16572, "cal": 255, "acc": [ax, ay, az], "gyr": […], "euler": [roll, pitch, heading], "mag": […]}
+    {"s_id": "bno055a", "time": 16572, "cal": 255, "acc": [ax, ay, az], "gyr": […],
+     "euler": [roll, pitch, heading], "mag": […]}      (one line on the wire)
     {"s_id": "bno055b", "temp": 24}
     {"s_id": "laser1d", "range": 412, "status": 0, "peak": 3.1, "amb": 0.2}
 
@@ -187,9 +188,15 @@ def encode_feather(msg: ImuSample | ImuTemperature | LaserRange) -> bytes:
             d["temp"] = msg.temp_c
     elif isinstance(msg, LaserRange):
         d = {"s_id": "laser1d"}
-        for key, value in (("range", msg.range_mm), ("status", msg.status), ("peak", msg.peak), ("amb", msg.amb)):
-            if value is not None:
-                d[key] = value
+        fields: tuple[tuple[str, float | int | None], ...] = (
+            ("range", msg.range_mm),
+            ("status", msg.status),
+            ("peak", msg.peak),
+            ("amb", msg.amb),
+        )
+        for key, num in fields:
+            if num is not None:
+                d[key] = num
     else:
         raise TypeError(f"not a Feather message: {type(msg).__name__}")
     return (json.dumps(d, separators=(", ", ": "), allow_nan=False) + "\r\n").encode("ascii")

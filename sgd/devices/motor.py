@@ -72,8 +72,8 @@ def _int_field(d: dict[str, Any], key: str) -> int | None:
     if isinstance(v, float):
         if not v.is_integer():
             raise TypeError(f"{key} is not an integer")
-        v = int(v)
-    return v
+        return int(v)
+    return int(v)
 
 
 def _reject_constant(name: str) -> Any:
@@ -104,8 +104,8 @@ class MotorCodec:
             if m is None:
                 self.stats.reject("malformed", line)
                 return None
-            ms, r, lft, volt, temp, state = (int(g) for g in m.groups())
-            return MotorReport(ms, r, lft, volt / 100.0, temp / 10.0, state, "hs", t_host)
+            ms, r, lft, hs_volt, hs_temp, state = (int(g) for g in m.groups())
+            return MotorReport(ms, r, lft, hs_volt / 100.0, hs_temp / 10.0, state, "hs", t_host)
         try:
             obj = json.loads(line.decode("utf-8"), parse_constant=_reject_constant)
         except (UnicodeDecodeError, ValueError, RecursionError):
@@ -144,7 +144,13 @@ def encode_motor_report(report: MotorReport, *, firmware: str = "json") -> bytes
     if firmware != "json":
         raise ValueError(f"firmware must be 'json' or 'hs', got {firmware!r}")
     d: dict[str, Any] = {"s_id": "hover"}
-    for key, value in (("time", report.time_ms), ("Rm", report.right), ("Lm", report.left), ("volt", volt), ("temp", temp)):
+    for key, value in (
+        ("time", report.time_ms),
+        ("Rm", report.right),
+        ("Lm", report.left),
+        ("volt", volt),
+        ("temp", temp),
+    ):
         if value is not None:
             d[key] = value
     return (json.dumps(d, separators=(", ", ": ")) + "\r\n").encode("ascii")

@@ -254,12 +254,8 @@ def _vtg(t: str, p: list[str], th: float | None) -> VtgData:
 
 
 def _gst(t: str, p: list[str], th: float | None) -> GstData:
-    return GstData(
-        t,
-        _time(_field(p, 1)),
-        *(_float(_field(p, i)) for i in range(2, 9)),  # type: ignore[arg-type]
-        t_host=th,
-    )
+    rms, major, minor, orient, lat_err, lon_err, alt_err = (_float(_field(p, i)) for i in range(2, 9))
+    return GstData(t, _time(_field(p, 1)), rms, major, minor, orient, lat_err, lon_err, alt_err, th)
 
 
 def _gbs(t: str, p: list[str], th: float | None) -> GbsData:
@@ -346,11 +342,7 @@ def _faa_status(mode: str | None) -> int:
 
 def _derived_speed(old: _Fix, new: _Fix) -> float | None:
     """gpsd's fallback when a cycle reported no speed: distance over time from the last report."""
-    if (
-        new.mode < 2
-        or None in (old.lat, old.lon, old.time, new.lat, new.lon, new.time)
-        or old.mode < 2
-    ):
+    if new.mode < 2 or None in (old.lat, old.lon, old.time, new.lat, new.lon, new.time) or old.mode < 2:
         return None
     seconds = (new.time - old.time).total_seconds()  # type: ignore[operator]
     if seconds <= 0:

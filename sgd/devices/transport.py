@@ -91,7 +91,9 @@ class Link(ABC):
 
     # -- helpers for subclasses
     def _event(self, event: str, detail: str = "") -> None:
-        log.log(logging.INFO if event in ("connected", "closed") else logging.WARNING, "%s: %s %s", self.name, event, detail)
+        log.log(
+            logging.INFO if event in ("connected", "closed") else logging.WARNING, "%s: %s %s", self.name, event, detail
+        )
         if self._on_event is not None:
             try:
                 self._on_event(DeviceEvent(self.name, event, detail, time.time()))
