@@ -402,3 +402,72 @@ def test_to_dict_is_json() -> None:
     json.dumps(d, allow_nan=False)
     frame = UbxFrame(5, 1, b"\x06\x08", 1.0)
     assert frame.to_dict() == {"type": "ubx", "msg_class": 5, "msg_id": 1, "payload": "0608", "t_host": 1.0}
+
+
+# --------------------------------------------------------------------------- fuzz of the line codecs
+
+
+def _line_garbage(rng: random.Random, valid: bytes, kinds: tuple[str, ...]) -> bytes:
+    kind = rng.choice(kinds)
+    if kind == "random":
+        return bytes(rng.randrange(256) for _ in range(rng.randint(1, 80))) + b"\n"
+    if kind == "nul":
+        return b"\x00" * rng.randint(1, 30) + b"\r\n"
+    if kind == "truncated":
+        # Cut in the first half: these protocols have no checksum, so a line cut after its last
+        # separator can still be well-formed (``L:197`` for ``L:1979``) and cannot be told apart.
+        return valid.rstrip()[: rng.randint(1, len(valid.rstrip()) // 2)] + b"\n"
+    if kind == "dollars":
+        return b"$$\r\n"
+    if kind == "huge":
+        return b"x" * rng.randint(2000, 20000) + b"\n"
+    if kind == "glued":  # junk that lost its line end, glued to the next (valid) line
+        return bytes(rng.choice(b"abc,:;0123") for _ in range(rng.randint(1, 30)))
+    return valid[:5] + b"\xff\xfe\x00" + valid[5:]
+
+
+GARBAGE = ("random", "nul", "truncated", "dollars", "huge", "glued", "binary")
+# Wheel commands have no start marker: a line that lost its end merges with the next one and is
+# rejected (the host repeats commands at 10 Hz); every other kind of garbage applies.
+COMMAND_GARBAGE = tuple(k for k in GARBAGE if k != "glued")
+
+LINE_CODECS = {
+    "feather": (
+        FeatherCodec,
+        [encode_feather(ImuSample(i, 255, (0.0, 0.1, 9.8), None, (0.0, 0.0, float(i)), None)) for i in range(300)],
+    ),
+    "touch": (
+        lambda: TouchCodec(states=False),
+        [encode_touch(TouchReading(i, 2000 + i, 1900 + i)) for i in range(300)],
+    ),
+    "motor": (
+        MotorCodec,
+        [
+            encode_motor_report(
+                MotorReport(i, i % 1000, (2 * i) % 1000, 36.0, 25.0, 0, "hs"), firmware="hs" if i % 2 else "json"
+            )
+            for i in range(300)
+        ],
+    ),
+    "wheel_command": (WheelCommandCodec, [encode_wheel_command(i - 150, 150 - i) for i in range(300)]),
+}
+
+
+@pytest.mark.parametrize("name", sorted(LINE_CODECS))
+def test_line_codec_fuzz(name: str) -> None:
+    make, valid = LINE_CODECS[name]
+    reference = make().feed(b"".join(valid))
+    assert len(reference) == len(valid)
+    rng = random.Random(hash(name) % 1000 + 7)
+    stream = bytearray()
+    pieces = 0
+    for line in valid:
+        if rng.random() < 0.5:
+            stream += _line_garbage(rng, line, COMMAND_GARBAGE if name == "wheel_command" else GARBAGE)
+            pieces += 1
+        stream += line
+    codec = make()
+    out = _feed_chunks(codec, bytes(stream), seed=11)
+    assert out == reference
+    assert codec.stats.accepted == len(valid)
+    assert codec.stats.rejected >= pieces * 0.9
