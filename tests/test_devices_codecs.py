@@ -423,7 +423,9 @@ def _line_garbage(rng: random.Random, valid: bytes, kinds: tuple[str, ...]) -> b
         return b"x" * rng.randint(2000, 20000) + b"\n"
     if kind == "glued":  # junk that lost its line end, glued to the next (valid) line
         return bytes(rng.choice(b"abc,:;0123") for _ in range(rng.randint(1, 30)))
-    return valid[:5] + b"\xff\xfe\x00" + valid[5:]
+    body = valid.rstrip()
+    i = rng.randint(1, len(body) - 1)
+    return body[:i] + b"\xff\xfe\x00" + body[i:] + b"\r\n"
 
 
 GARBAGE = ("random", "nul", "truncated", "dollars", "huge", "glued", "binary")
@@ -458,7 +460,7 @@ def test_line_codec_fuzz(name: str) -> None:
     make, valid = LINE_CODECS[name]
     reference = make().feed(b"".join(valid))
     assert len(reference) == len(valid)
-    rng = random.Random(hash(name) % 1000 + 7)
+    rng = random.Random(sum(name.encode()))
     stream = bytearray()
     pieces = 0
     for line in valid:
