@@ -9,6 +9,7 @@ import struct
 
 import pytest
 
+from sgd.devices.codec import DecodeError
 from sgd.devices.cola import (
     POLL_SCAN,
     SUBSCRIBE,
@@ -358,8 +359,8 @@ def test_cola_fuzz_keeps_every_telegram() -> None:
         b"sSN LMDscandata -1 1",
     ],
 )
-def test_cola_malformed_scans_raise_value_error(payload: bytes) -> None:
-    with pytest.raises(ValueError):
+def test_cola_malformed_scans_raise_decode_error(payload: bytes) -> None:
+    with pytest.raises(DecodeError):
         decode_telegram(payload)
     codec = ColaCodec()
     assert codec.feed(b"\x02" + payload + b"\x03") == []

@@ -12,10 +12,12 @@ from pathlib import Path
 import pynmea2
 import pytest
 
+from sgd.devices.codec import DecodeError
 from sgd.devices.drivers import GpsDriver
 from sgd.devices.emulators import GpsEmulator
 from sgd.devices.messages import GgaData, GllData, GpsFix, GsaData, GsvData, GsvSatellite, Message, RmcData, TxtData
 from sgd.devices.nmea import FixAccumulator, NmeaCodec, encode_fix, encode_sentence, nmea_checksum, parse_sentence
+from sgd.errors import SgdError
 
 NMEA = Path(__file__).parent / "data" / "nmea"
 LOGS = {"ublox-lea-5h": (164, 26), "ublox-neo-m9n-nmea": (1403, 67)}
@@ -162,6 +164,16 @@ PROTOTYPE = "$GPGGA,105353.000,5340.9773,N,00943.7816,E,1,08,0.9,15.2,M,45.1,M,,
 
 def _with_checksum(body: str) -> str:
     return f"${body}*{nmea_checksum(body):02X}"
+
+
+def test_parse_sentence_errors() -> None:
+    with pytest.raises(DecodeError, match="checksum"):
+        parse_sentence(PROTOTYPE[:-2] + "65")
+    with pytest.raises(DecodeError, match="not an NMEA sentence"):
+        parse_sentence("GPGGA,1*00")
+    with pytest.raises(DecodeError, match="hemisphere"):
+        parse_sentence(_with_checksum(PROTOTYPE[1:-3].replace(",N,", ",Q,")))
+    assert issubclass(DecodeError, SgdError) and issubclass(DecodeError, ValueError)
 
 
 def test_prototype_sentence() -> None:

@@ -14,12 +14,20 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Protocol
 
+from ..errors import InputError, ParameterError
 from .messages import Message
 
-__all__ = ["KEEP_REJECTS", "Codec", "CodecStats", "LineFramer", "Reject"]
+__all__ = ["KEEP_REJECTS", "Codec", "CodecStats", "DecodeError", "LineFramer", "Reject"]
 
 #: How many rejected pieces of input a codec keeps for inspection.
 KEEP_REJECTS = 64
+
+
+class DecodeError(InputError):
+    """One sentence, line or telegram given to a ``parse``/``decode`` function cannot be decoded.
+
+    The streaming codecs never raise it: they count and keep what they reject.
+    """
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,7 +83,7 @@ class LineFramer:
 
     def __init__(self, stats: CodecStats, *, max_len: int = 1024) -> None:
         if max_len < 1:
-            raise ValueError(f"max_len must be positive, got {max_len}")
+            raise ParameterError(f"max_len must be positive, got {max_len}")
         self._stats = stats
         self._max = max_len
         self._buf = bytearray()

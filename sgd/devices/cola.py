@@ -27,7 +27,8 @@ from __future__ import annotations
 import struct
 from collections.abc import Sequence
 
-from .codec import CodecStats
+from ..errors import ParameterError
+from .codec import CodecStats, DecodeError
 from .messages import ColaReply, LidarChannel, LidarScan, Message
 
 __all__ = [
@@ -161,9 +162,18 @@ def decode_telegram(payload: bytes, *, t_host: float | None = None) -> Message:
 
     Raises
     ------
-    ValueError
+    DecodeError
         The telegram is malformed (a bad number, a missing field, trailing data).
     """
+    try:
+        return _decode_telegram(payload, t_host)
+    except (ValueError, IndexError, struct.error) as exc:
+        if isinstance(exc, DecodeError):
+            raise
+        raise DecodeError(f"CoLa-A telegram {payload[:40]!r}…: {exc}") from exc
+
+
+def _decode_telegram(payload: bytes, t_host: float | None) -> Message:
     text = payload.decode("latin-1")
     if not text or not text.isprintable():
         raise ValueError("empty or non-printable telegram")
@@ -324,7 +334,7 @@ def make_scan(
     ch8: tuple[LidarChannel, ...] = ()
     if rssi is not None:
         if len(rssi) != len(dist):
-            raise ValueError(f"rssi has {len(rssi)} values, ranges {len(dist)}")
+            raise ParameterError(f"rssi has {len(rssi)} values, ranges {len(dist)}")
         ch8 = (LidarChannel("RSSI1", 1.0, 0.0, start_angle, step, tuple(min(255, max(0, int(v))) for v in rssi)),)
     return LidarScan(
         command=command,
@@ -399,7 +409,7 @@ class ColaCodec:
             payload = bytes(buf[1:end])
             del buf[: end + 1]
             try:
-                msg = decode_telegram(payload, t_host=t_host)
+                msg = _decode_telegram(payload, t_host)
             except (ValueError, IndexError, struct.error) as exc:
                 self.stats.reject(f"telegram:{type(exc).__name__}", payload)
                 continue

@@ -21,6 +21,7 @@ import threading
 import time
 from collections.abc import Callable
 
+from ..errors import ParameterError
 from .codec import Codec, CodecStats
 from .cola import POLL_SCAN, SUBSCRIBE, UNSUBSCRIBE, ColaCodec
 from .feather import FeatherCodec
@@ -211,7 +212,7 @@ class MotorDriver(_SerialDriver):
         retry_s: float = 1.0,
     ) -> None:
         if period_s <= 0:
-            raise ValueError(f"period_s must be positive, got {period_s}")
+            raise ParameterError(f"period_s must be positive, got {period_s}")
         super().__init__(port, MotorCodec(), baudrate=baudrate, name=name, sink=sink, on_raw=on_raw, retry_s=retry_s)
         self.keeper = CommandKeeper(timeout_s=timeout_s)
         self.period_s = period_s
@@ -283,9 +284,9 @@ class LidarDriver(Driver):
         stall_s: float | None = 2.0,
     ) -> None:
         if mode not in ("subscribe", "poll"):
-            raise ValueError(f"mode must be 'subscribe' or 'poll', got {mode!r}")
+            raise ParameterError(f"mode must be 'subscribe' or 'poll', got {mode!r}")
         if poll_hz <= 0:
-            raise ValueError(f"poll_hz must be positive, got {poll_hz}")
+            raise ParameterError(f"poll_hz must be positive, got {poll_hz}")
         self._cola = ColaCodec()
         super().__init__(name, self._cola, sink=sink, on_raw=on_raw)
         self.mode = mode

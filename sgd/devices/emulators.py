@@ -33,6 +33,7 @@ import tty
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
+from ..errors import ParameterError
 from .cola import ColaCodec, encode_scan, encode_telegram, make_scan
 from .feather import encode_feather
 from .messages import (
@@ -143,7 +144,7 @@ class _Pump:
 
     def __init__(self, name: str, source: Source | None, rate_hz: float, emit: Callable[[Any], None]) -> None:
         if rate_hz <= 0:
-            raise ValueError(f"rate_hz must be positive, got {rate_hz}")
+            raise ParameterError(f"rate_hz must be positive, got {rate_hz}")
         self.source = source
         self.rate_hz = rate_hz
         self._emit = emit
@@ -229,7 +230,7 @@ class SerialEmulator:
     @rate_hz.setter
     def rate_hz(self, value: float) -> None:
         if value <= 0:
-            raise ValueError(f"rate_hz must be positive, got {value}")
+            raise ParameterError(f"rate_hz must be positive, got {value}")
         self._pump.rate_hz = value
 
     def start(self) -> SerialEmulator:
@@ -418,7 +419,7 @@ class MotorControllerEmulator(SerialEmulator):
         on_command: Callable[[WheelCommand], None] | None = None,
     ) -> None:
         if firmware not in ("json", "hs"):
-            raise ValueError(f"firmware must be 'json' or 'hs', got {firmware!r}")
+            raise ParameterError(f"firmware must be 'json' or 'hs', got {firmware!r}")
         self.firmware = firmware
         self.watchdog = ControllerWatchdog(timeout_s=watchdog_s)
         self.volt_v = volt_v
@@ -506,9 +507,9 @@ class LidarEmulator:
         rssi: bool = True,
     ) -> None:
         if segmentation not in ("whole", "bytes", "glue", "random"):
-            raise ValueError(f"segmentation must be whole, bytes, glue or random, got {segmentation!r}")
+            raise ParameterError(f"segmentation must be whole, bytes, glue or random, got {segmentation!r}")
         if glue < 1:
-            raise ValueError(f"glue must be positive, got {glue}")
+            raise ParameterError(f"glue must be positive, got {glue}")
         self.segmentation = segmentation
         self.glue = glue
         self.rssi = rssi

@@ -22,7 +22,7 @@ import json
 import math
 from typing import Any
 
-from .codec import CodecStats, LineFramer
+from .codec import CodecStats, DecodeError, LineFramer
 from .messages import ImuSample, ImuTemperature, LaserRange, Message
 
 __all__ = [
@@ -45,8 +45,8 @@ STOP_MM = 750.0
 MIN_PEAK = 1.0
 
 
-class _BadType(ValueError):
-    pass
+class _BadType(DecodeError):
+    """A value of the wrong type."""
 
 
 def _reject_constant(name: str) -> Any:
@@ -94,7 +94,7 @@ def decode_feather_object(obj: dict[str, Any], *, t_host: float | None = None) -
 
     Raises
     ------
-    ValueError
+    DecodeError
         Unknown or missing ``s_id``, or a value of the wrong type.
     """
     sid = obj.get("s_id")
@@ -122,7 +122,7 @@ def decode_feather_object(obj: dict[str, Any], *, t_host: float | None = None) -
             amb=None if amb is None else float(amb),
             t_host=t_host,
         )
-    raise ValueError(f"unknown s_id {sid!r}")
+    raise DecodeError(f"unknown s_id {sid!r}")
 
 
 def _after_junk(line: bytes, marker: bytes, stats: CodecStats) -> bytes:
@@ -159,7 +159,7 @@ class FeatherCodec:
             except _BadType:
                 self.stats.reject("type", line)
                 continue
-            except ValueError:
+            except DecodeError:
                 self.stats.reject("s_id", line)
                 continue
             self.stats.accepted += 1

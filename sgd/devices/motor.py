@@ -23,6 +23,7 @@ import math
 import re
 from typing import Any
 
+from ..errors import ParameterError
 from .codec import CodecStats, LineFramer
 from .feather import _after_junk
 from .messages import Message, MotorReport, WheelCommand
@@ -142,7 +143,7 @@ def encode_motor_report(report: MotorReport, *, firmware: str = "json") -> bytes
             f"V:{volt or 0},T:{temp or 0},S:{report.state or 0}\r\n"
         ).encode("ascii")
     if firmware != "json":
-        raise ValueError(f"firmware must be 'json' or 'hs', got {firmware!r}")
+        raise ParameterError(f"firmware must be 'json' or 'hs', got {firmware!r}")
     d: dict[str, Any] = {"s_id": "hover"}
     for key, value in (
         ("time", report.time_ms),
@@ -184,7 +185,7 @@ class CommandKeeper:
 
     def __init__(self, *, timeout_s: float = WATCHDOG_S) -> None:
         if timeout_s <= 0:
-            raise ValueError(f"timeout_s must be positive, got {timeout_s}")
+            raise ParameterError(f"timeout_s must be positive, got {timeout_s}")
         self.timeout_s = timeout_s
         self._cmd = WheelCommand(0, 0)
         self._at: float | None = None
@@ -207,7 +208,7 @@ class ControllerWatchdog:
 
     def __init__(self, *, timeout_s: float = WATCHDOG_S) -> None:
         if timeout_s <= 0:
-            raise ValueError(f"timeout_s must be positive, got {timeout_s}")
+            raise ParameterError(f"timeout_s must be positive, got {timeout_s}")
         self.timeout_s = timeout_s
         self._cmd = WheelCommand(0, 0)
         self._at: float | None = None

@@ -36,7 +36,8 @@ import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from .codec import CodecStats
+from ..errors import ParameterError
+from .codec import CodecStats, DecodeError
 from .messages import (
     GbsData,
     GgaData,
@@ -291,17 +292,20 @@ def parse_sentence(sentence: str | bytes, *, t_host: float | None = None) -> Mes
 
     Raises
     ------
-    ValueError
+    DecodeError
         The sentence is malformed, its checksum is wrong or a field cannot be read.
     """
-    raw = sentence.encode("ascii") if isinstance(sentence, str) else bytes(sentence)
+    raw = sentence.encode("latin-1", "replace") if isinstance(sentence, str) else bytes(sentence)
     m = _SENTENCE.fullmatch(raw.rstrip(b"\r\n"))
     if m is None:
-        raise ValueError(f"not an NMEA sentence: {raw[:80]!r}")
+        raise DecodeError(f"not an NMEA sentence: {raw[:80]!r}")
     body, given = m.group(1), int(m.group(2), 16)
     if nmea_checksum(body) != given:
-        raise ValueError(f"checksum mismatch in {raw[:80]!r}")
-    return _decode_body(body.decode("ascii"), t_host)
+        raise DecodeError(f"checksum mismatch in {raw[:80]!r}")
+    try:
+        return _decode_body(body.decode("ascii"), t_host)
+    except (ValueError, IndexError) as exc:
+        raise DecodeError(f"{raw[:80]!r}: {exc}") from exc
 
 
 def _decode_body(text: str, t_host: float | None) -> Message:
@@ -762,7 +766,7 @@ def encode_fix(
         Decimals of the minutes of latitude/longitude (u-blox 6: 5, RTK receivers: 7).
     """
     if fix.time is None:
-        raise ValueError("encode_fix needs fix.time")
+        raise ParameterError("encode_fix needs fix.time")
     t = fix.time.astimezone(dt.UTC) if fix.time.tzinfo else fix.time
     hhmmss = _hhmmss(t)
     valid = fix.mode >= 2 and fix.lat is not None and fix.lon is not None
@@ -861,5 +865,5 @@ def encode_fix(
         elif s == "ZDA":
             out.append(encode_sentence(f"{talker}ZDA", [hhmmss, f"{t.day:02d}", f"{t.month:02d}", t.year, "00", "00"]))
         else:
-            raise ValueError(f"encode_fix cannot write {s!r} sentences")
+            raise ParameterError(f"encode_fix cannot write {s!r} sentences")
     return out

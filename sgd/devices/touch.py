@@ -11,6 +11,7 @@ from __future__ import annotations
 import re
 from collections import deque
 
+from ..errors import ParameterError
 from .codec import CodecStats, LineFramer
 from .feather import _after_junk
 from .messages import Message, TouchReading, TouchState
@@ -30,7 +31,7 @@ class HandsMonitor:
 
     def __init__(self, *, window: int = WINDOW, threshold: float = THRESHOLD) -> None:
         if window < 1:
-            raise ValueError(f"window must be positive, got {window}")
+            raise ParameterError(f"window must be positive, got {window}")
         self.threshold = threshold
         self._right: deque[int] = deque(maxlen=window)
         self._left: deque[int] = deque(maxlen=window)

@@ -21,6 +21,7 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 
+from ..errors import ParameterError
 from .messages import DeviceEvent
 
 __all__ = ["DataCallback", "EventCallback", "Link", "SerialLink", "TcpLink"]
@@ -44,7 +45,7 @@ class Link(ABC):
         retry_s: float,
     ) -> None:
         if retry_s <= 0:
-            raise ValueError(f"retry_s must be positive, got {retry_s}")
+            raise ParameterError(f"retry_s must be positive, got {retry_s}")
         self.name = name
         self._on_data = on_data
         self._on_event = on_event
@@ -192,7 +193,7 @@ class SerialLink(Link):
         retry_s: float = 1.0,
     ) -> None:
         if baudrate <= 0:
-            raise ValueError(f"baudrate must be positive, got {baudrate}")
+            raise ParameterError(f"baudrate must be positive, got {baudrate}")
         super().__init__(name or port, on_data=on_data, on_event=on_event, on_connect=on_connect, retry_s=retry_s)
         self.port = port
         self.baudrate = baudrate
@@ -272,7 +273,7 @@ class TcpLink(Link):
         stall_s: float | None = 2.0,
     ) -> None:
         if not 0 < port < 65536:
-            raise ValueError(f"port must be 1…65535, got {port}")
+            raise ParameterError(f"port must be 1…65535, got {port}")
         super().__init__(
             name or f"{host}:{port}", on_data=on_data, on_event=on_event, on_connect=on_connect, retry_s=retry_s
         )

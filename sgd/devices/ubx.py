@@ -8,6 +8,7 @@ UBX-ACK-ACK / ACK-NAK frames inside its NMEA stream, which
 
 from __future__ import annotations
 
+from ..errors import ParameterError
 from .messages import UbxFrame
 
 __all__ = ["UBX_CFG", "ack_of", "cfg_rate", "cfg_sbas", "setup_messages"]
@@ -21,7 +22,7 @@ _CFG_SBAS = 0x16
 def cfg_rate(rate_hz: float = 5.0) -> bytes:
     """UBX-CFG-RATE setting the measurement rate (u-blox 6: at most 5 Hz), aligned to GPS time (the default)."""
     if not 0.1 <= rate_hz <= 10.0:
-        raise ValueError(f"rate_hz must be within 0.1…10 Hz, got {rate_hz}")
+        raise ParameterError(f"rate_hz must be within 0.1…10 Hz, got {rate_hz}")
     from pyubx2 import SET, UBXMessage
 
     msg = UBXMessage("CFG", "CFG-RATE", SET, measRate=round(1000.0 / rate_hz), navRate=1, timeRef=1)
@@ -31,7 +32,7 @@ def cfg_rate(rate_hz: float = 5.0) -> bytes:
 def cfg_sbas(*, enabled: bool = True, max_sbas: int = 3) -> bytes:
     """UBX-CFG-SBAS: use SBAS (EGNOS in Hamburg) for ranging and differential corrections, auto-scan."""
     if not 0 <= max_sbas <= 3:
-        raise ValueError(f"max_sbas must be 0…3, got {max_sbas}")
+        raise ParameterError(f"max_sbas must be 0…3, got {max_sbas}")
     from pyubx2 import SET, UBXMessage
 
     msg = UBXMessage(
