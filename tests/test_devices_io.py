@@ -284,3 +284,21 @@ def test_missing_port_is_reported_not_raised() -> None:
         assert sink.wait(lambda: "unavailable" in sink.events())
     ev = sink.of(DeviceEvent)[0]
     assert ev.device == "feather" and "does-not-exist" in ev.detail
+
+
+def test_a_failing_sink_does_not_stop_the_driver() -> None:
+    seen: list[Message] = []
+
+    def sink(msg: Message) -> None:
+        if isinstance(msg, ImuSample) and msg.time_ms == 1:
+            raise RuntimeError("consumer bug")
+        seen.append(msg)
+
+    q: queue.Queue = queue.Queue()
+    with FeatherEmulator(q) as emu, FeatherDriver(emu.path, sink=sink) as drv:
+        assert drv.wait_connected(5)
+        q.put([ImuSample(i, None, None, None, None, None) for i in range(4)])
+        deadline = time.monotonic() + 5
+        while len([m for m in seen if isinstance(m, ImuSample)]) < 3 and time.monotonic() < deadline:
+            time.sleep(0.01)
+    assert [m.time_ms for m in seen if isinstance(m, ImuSample)] == [0, 2, 3]

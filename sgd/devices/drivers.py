@@ -17,6 +17,7 @@ Each driver calls ``sink(message)`` for every decoded message and every
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections.abc import Callable
@@ -42,6 +43,8 @@ __all__ = [
     "Sink",
     "TouchDriver",
 ]
+
+log = logging.getLogger(__name__)
 
 Sink = Callable[[Message], None]
 RawSink = Callable[[str, bytes, float], None]
@@ -89,9 +92,16 @@ class Driver:
 
     def _data(self, data: bytes, t_host: float) -> None:
         if self._on_raw is not None:
-            self._on_raw(self.name, data, t_host)
+            try:
+                self._on_raw(self.name, data, t_host)
+            except Exception:
+                log.exception("%s: raw callback failed", self.name)
         for msg in self.codec.feed(data, t_host):
-            self._sink(msg)
+            try:
+                self._sink(msg)
+            except Exception:
+                # One failing message must not cost the others of the chunk.
+                log.exception("%s: sink failed on %s", self.name, type(msg).__name__)
 
     def _event(self, event: DeviceEvent) -> None:
         self._sink(event)

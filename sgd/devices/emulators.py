@@ -126,6 +126,7 @@ class PtyPort:
                 return b""
             return os.read(self.master, 65536)
         except (OSError, ValueError):
+            time.sleep(timeout)  # a vanished peer must not turn the reader into a busy loop
             return b""
 
     def close(self) -> None:
