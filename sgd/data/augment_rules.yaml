@@ -1,0 +1,246 @@
+# The default rules of `sgd augment` (shipped with sgd as sgd/data/augment_rules.yaml).
+#
+# Copy this file, edit it and pass it with `sgd augment --rules my_rules.yaml`. A rules file
+# replaces the default as a whole; every section must be present. Values written by a rule
+# are marked on the element (docs/tags.md): sgd:source:<key>=osm|mapped|parsed|default|rule,
+# the OSM original kept in sgd:orig:<key>.
+#
+# Tag conditions (hazard rules, not_walkable, ...) map OSM keys to what the value must be:
+#   "x" exactly x · [x, y] one of · "*" present · null absent · {re: PATTERN}
+#   {not: [x, y]} none of these (absent counts as none)
+# Quote yes/no ("no"), or YAML reads them as booleans (they are converted back to yes/no).
+version: 1
+
+highway:
+  # OSM highway=* -> SPEC §5 kind of way (footway, service, living_street, residential, steps).
+  # null = not walkable: the way gets sgd:walkable=no and is otherwise left alone.
+  map:
+    footway: footway
+    path: footway
+    pedestrian: footway
+    cycleway: footway          # walkable, but with bicycles: see the hazard rule "cycleway"
+    bridleway: footway
+    corridor: footway
+    platform: footway          # bus/tram platforms
+    track: service
+    service: service
+    living_street: living_street
+    residential: residential
+    unclassified: residential  # a minor road with cars, like residential
+    road: residential          # a road of unknown kind
+    steps: steps
+    secondary: null            # big roads: the thesis excluded secondary; cross them at crossings
+    secondary_link: null
+    tertiary: null
+    tertiary_link: null
+    primary: null
+    primary_link: null
+    trunk: null
+    trunk_link: null
+    motorway: null
+    motorway_link: null
+    busway: null
+    bus_guideway: null
+    raceway: null
+    construction: null
+    proposed: null
+    planned: null
+    abandoned: null
+    disused: null
+    escape: null
+    elevator: null
+    rest_area: null
+    services: null
+  unknown: null                # fallback for a value not listed above: not walkable (and reported)
+  not_walkable_when:           # walkable kinds that pedestrians may not use
+    - {foot: "no"}
+    - {access: "no", foot: null}
+
+surface:
+  # OSM surface=* -> SPEC §5 (asphalt, paving_stones, compacted, gravel, cobblestone, sand).
+  # A value not listed is retried without what follows ';' (a list) or ':' (a subtype,
+  # paving_stones:30 -> paving_stones); if still unknown, the default below is used and the
+  # original kept in sgd:orig:surface (reported as unknown).
+  map:
+    asphalt: asphalt
+    concrete: asphalt          # smooth and hard, like asphalt
+    "concrete:plates": asphalt
+    "concrete:lanes": asphalt
+    paved: asphalt
+    chipseal: asphalt
+    metal: asphalt
+    rubber: asphalt
+    tartan: asphalt
+    acrylic: asphalt
+    paving_stones: paving_stones
+    bricks: paving_stones
+    brick: paving_stones
+    wood: paving_stones
+    metal_grid: paving_stones
+    cobblestone: cobblestone
+    sett: cobblestone          # SPEC §5's own example
+    unhewn_cobblestone: cobblestone
+    "cobblestone:flattened": cobblestone
+    stone: cobblestone
+    grass_paver: cobblestone   # uneven
+    compacted: compacted
+    fine_gravel: compacted
+    unpaved: compacted
+    gravel: gravel
+    pebblestone: gravel
+    rock: gravel
+    shells: gravel
+    sand: sand                 # soft ground of any kind
+    ground: sand
+    dirt: sand
+    earth: sand
+    mud: sand
+    grass: sand
+    woodchips: sand
+    snow: sand
+    ice: sand
+  # Missing (or unknown) surface: by the way's OSM highway value first, then by its mapped one.
+  default:
+    path: compacted
+    track: compacted
+    footway: paving_stones     # the usual German sidewalk
+    steps: paving_stones
+    service: asphalt
+    living_street: asphalt
+    residential: asphalt
+    "*": paving_stones
+
+width:
+  # Metres. Real notations are parsed (1.5, 1.0 m, 2,5, 150 cm, 3'); a parsed value outside
+  # `plausible_m` is not believed and the default is used (reported).
+  plausible_m: [0.3, 50.0]
+  default:                     # by OSM highway value first, then by mapped value
+    path: 1.5
+    cycleway: 2.0
+    footway: 2.0
+    corridor: 2.0
+    bridleway: 2.0
+    pedestrian: 4.0
+    platform: 2.0
+    steps: 1.5
+    track: 2.5
+    service: 3.0
+    living_street: 4.0
+    residential: 5.0
+    unclassified: 6.0
+    "*": 2.0
+
+slope:
+  # Degrees, positive = uphill in the way's node order, from OSM incline=* (5%, -3°, 10 deg).
+  # incline=up/down says only the direction: the magnitude below is assumed (sgd:source:slope=default).
+  # A typical stair (17 cm rise, 29 cm tread) climbs 30°.
+  up_down_deg:
+    steps: 30.0
+    "*": 3.0
+  missing_deg: 0.0             # no incline: flat (sgd:source:slope=default)
+
+hazard:
+  # hazard = the sum of the values of every rule that holds (0 when none does).
+  # `tags`: conditions on the way's tags (OSM values, before mapping; OR over the list).
+  # `node`: conditions one of the way's nodes must meet; with `node_on_way` that same node must
+  # also lie on another way meeting those conditions (e.g. a crossing of a road with cars).
+  rules:
+    - name: driveway
+      tags: {service: driveway}
+      value: 1.0
+    - name: parking_aisle
+      tags: {service: parking_aisle}
+      value: 1.0
+    - name: drive_through
+      tags: {service: drive-through}
+      value: 1.0
+    - name: cycleway
+      tags: {highway: cycleway}
+      value: 1.0
+    - name: unlit
+      tags: {lit: "no"}
+      value: 0.5
+    - name: escalator
+      tags: {conveying: "*"}
+      value: 2.0
+    - name: marked_crossing
+      tags: {footway: crossing, crossing: [traffic_signals]}
+      value: 1.0
+    - name: unsignalised_crossing
+      tags: {footway: crossing, crossing: {not: [traffic_signals]}}
+      value: 2.0
+    - name: crossing_with_cars
+      node: {highway: [crossing, traffic_signals]}
+      node_on_way:
+        highway: [secondary, secondary_link, tertiary, tertiary_link, primary, primary_link, trunk, trunk_link,
+                  residential, unclassified, living_street, service, road]
+        motor_vehicle: {not: ["no"]}
+      value: 2.0
+    - name: osm_hazard           # OSM's own hazard=* (a word such as dangerous_junction)
+      tags: {hazard: "*"}
+      value: 1.0
+
+barrier:
+  # Node barrier=* -> SPEC §5 (bollard, lift_gate, tree). null = not an obstacle to walk
+  # around: the barrier tag is removed (kept in sgd:orig:barrier), e.g. a kerb, which becomes curb.
+  map:
+    bollard: bollard
+    block: bollard
+    planter: bollard
+    post: bollard
+    jersey_barrier: bollard
+    bump_gate: lift_gate
+    lift_gate: lift_gate
+    gate: lift_gate
+    swing_gate: lift_gate
+    sliding_gate: lift_gate
+    wicket_gate: lift_gate
+    hampshire_gate: lift_gate
+    cycle_barrier: lift_gate
+    kissing_gate: lift_gate
+    turnstile: lift_gate
+    full-height_turnstile: lift_gate
+    stile: lift_gate
+    chain: lift_gate
+    rope: lift_gate
+    tree: tree
+    kerb: null
+    entrance: null             # a gap in a wall or fence
+    border_control: null
+    toll_booth: null
+    height_restrictor: null
+  unknown: bollard             # an obstacle of unknown kind: walk around it (reported)
+  from_tags:                   # nodes without barrier=* that are obstacles (sgd:source:barrier=rule)
+    - tags: {natural: tree}
+      value: tree
+
+curb:
+  # Node curb (kerb height, metres): kerb:height=* is parsed (0.03, 3 cm); else kerb=* (or
+  # barrier=kerb) gives the height below (sgd:source:curb=default).
+  kerb_height_m:
+    raised: 0.12
+    regular: 0.12
+    yes: 0.12
+    normal: 0.12
+    rolled: 0.06
+    lowered: 0.03
+    flush: 0.0
+    "no": 0.0
+  unknown: 0.12                # a kerb of unknown kind: assume raised (reported)
+
+addresses:
+  # How far a routable node may lie from the address carrier (entrance, building outline,
+  # address node); beyond it the address is left out of the list and reported.
+  max_distance_m: 30.0
+  # entrance=* values that are no way in
+  entrance_exclude: [emergency, exit, "no"]
+  # When an address must be joined to the nearest routable node, nodes only on ways meeting one
+  # of these conditions are not considered (underground station corridors, indoor ways).
+  snap_exclude:
+    - {tunnel: [yes, culvert]}
+    - {indoor: [yes, corridor, room, area, level]}
+    - {layer: {re: "^-"}}
+    - {level: {re: "^-"}}
+  # Ranges 5-21 are expanded: same parity -> every second number (one side of the street,
+  # as in German numbering), else every number; ranges spanning more than this are not.
+  max_range_span: 200
