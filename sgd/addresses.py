@@ -289,7 +289,8 @@ def _street_key(text: str) -> str:
     folded = unicodedata.normalize("NFKC", text).casefold()  # casefold turns ß into ss
     folded = "".join(_TRANSLIT.get(c, c) for c in folded)
     folded = "".join(c for c in unicodedata.normalize("NFKD", folded) if not unicodedata.combining(c))
-    folded = folded.replace("strasse", "str")
+    # "Str." / "str" at the end of a word is short for "straße" (already folded to "strasse")
+    folded = re.sub(r"str\b\.?", "strasse", folded)
     return re.sub(r"[^0-9a-z]", "", folded)
 
 
@@ -298,7 +299,7 @@ def _number_key(number: str) -> str:
 
 
 def address_key(text: str) -> str:
-    """The loose form of an address used for lookup: ``"Stiftstraße 69"`` → ``"stiftstr|69"``."""
+    """The loose form of an address used for lookup: ``"Stiftstr. 69"`` → ``"stiftstrasse|69"``."""
     street, number = split_address(text)
     return f"{_street_key(street)}|{_number_key(number) if number else ''}"
 
@@ -852,7 +853,7 @@ class AddressMatch:
     method
         ``"exact"``, ``"loose"`` or ``"fuzzy"``.
     score
-        100 for exact and loose matches, rapidfuzz's street score for fuzzy ones.
+        100 for exact and loose matches, the street's similarity (0–100) for fuzzy ones.
     entries
         Every entry of that address (an address may have several carriers).
     """
@@ -890,7 +891,7 @@ class AddressBook:
     (7156477916,)
     """
 
-    #: A fuzzy street match must score at least this (0–100) …
+    #: A fuzzy street match must score at least this (0–100, Damerau-Levenshtein similarity) …
     FUZZY_MIN_SCORE = 85.0
     #: … and beat the next different street by this margin, else the query is ambiguous.
     FUZZY_MARGIN = 5.0
@@ -986,12 +987,17 @@ class AddressBook:
         raise AddressNotFoundError(query, self.candidates(query))
 
     def _score_streets(self, street_key: str) -> list[tuple[float, str]]:
-        from rapidfuzz import fuzz, process
+        from rapidfuzz import process
+        from rapidfuzz.distance import DamerauLevenshtein
 
         if not street_key:
             return []
-        results = process.extract(street_key, list(self._streets), scorer=fuzz.ratio, limit=None)
-        return sorted(((float(score), name) for name, score, _ in results), key=lambda r: (-r[0], r[1]))
+        # Damerau-Levenshtein counts a swapped pair of letters ("Hauptsrtaße") as one typo.
+        results = process.extract(
+            street_key, list(self._streets), scorer=DamerauLevenshtein.normalized_similarity, limit=None
+        )
+        scored = ((round(100.0 * float(score), 1), name) for name, score, _ in results)
+        return sorted(scored, key=lambda r: (-r[0], r[1]))
 
     def candidates(self, text: str, *, limit: int = 5) -> list[tuple[str, float]]:
         """The closest known addresses to ``text`` with scores (0–100), best first.

@@ -41,7 +41,7 @@ from .addresses import AddressOptions, AddressResolution, addresses_from_osm
 from .errors import InputError, NotFoundError, ParameterError
 from .fileio import PathLike
 from .model import Node, OsmData, OsmHeader, Relation, Way
-from .overlay import Closure, Overlay, format_utc
+from .overlay import Closure, Overlay, format_utc, yaml_error_text
 from .tagmatch import TagCondition, any_condition_holds, conditions_from_yaml, osm_string
 from .tags import (
     ALLOWED_BARRIER,
@@ -315,7 +315,7 @@ def _load_yaml_text(text: str, source: str) -> Any:
     try:
         return yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise RulesError(f"{source}: not valid YAML: {exc}") from None
+        raise RulesError(f"{source}: not valid YAML: {yaml_error_text(exc)}") from None
 
 
 def read_rules(path: PathLike) -> AugmentRules:

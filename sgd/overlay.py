@@ -46,6 +46,7 @@ __all__ = [
     "overlay_from_yaml",
     "parse_time",
     "read_overlay",
+    "yaml_error_text",
 ]
 
 ClosureState = Literal["active", "future", "expired"]
@@ -54,6 +55,15 @@ _TARGETS = ("way", "node", "polygon")
 
 class OverlayError(InputError):
     """An overlay file cannot be used; the message names the file and the entry."""
+
+
+def yaml_error_text(exc: Exception) -> str:
+    """A YAML parser error in one line: ``line 2, column 5: expected ',' or ']'``."""
+    mark = getattr(exc, "problem_mark", None)
+    problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    if mark is not None:
+        return f"line {mark.line + 1}, column {mark.column + 1}: {problem}"
+    return " ".join(str(exc).split())
 
 
 def format_utc(moment: dt.datetime) -> str:
@@ -287,5 +297,5 @@ def read_overlay(path: PathLike) -> Overlay:
     try:
         obj = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise OverlayError(f"{file}: not valid YAML: {exc}") from None
+        raise OverlayError(f"{file}: not valid YAML: {yaml_error_text(exc)}") from None
     return overlay_from_yaml(obj, source=str(file))
