@@ -642,7 +642,9 @@ def addresses_from_osm(
         kept.append(entry)
     kept.sort(key=lambda e: (_natural_key(e.address), e.source or ""))
     problems = sorted(set(too_far), key=lambda p: (_natural_key(p.address), p.source))
-    problems = [p for p in problems if address_key(p.address) not in {address_key(e.address) for e in kept}]
+    # an address is reported only when none of its carriers got a node
+    placed = {address_key(e.address) for e in kept}
+    problems = [p for p in problems if address_key(p.address) not in placed]
     for problem in problems:
         log.warning(
             "address %s (%s): no routable node within %g m (nearest %s)",
