@@ -61,7 +61,6 @@ from .tags import ALLOWED_HIGHWAY
 if TYPE_CHECKING:
     from shapely.geometry.base import BaseGeometry
 
-    from .geo import LocalFrame
 
 __all__ = [
     "AddressBook",
@@ -80,6 +79,7 @@ __all__ = [
     "parse_adr",
     "read_address_list",
     "split_address",
+    "walkable_way_ids",
     "write_address_list",
 ]
 
@@ -347,11 +347,6 @@ class _Carrier:
     entrances: list[int]
 
 
-def _node_xy(frame: LocalFrame, node: Node) -> tuple[float, float]:
-    x, y = frame.to_xy(node.lat, node.lon)
-    return float(x), float(y)
-
-
 def _way_geometry(way: Way, xy: Mapping[int, tuple[float, float]]) -> BaseGeometry | None:
     import shapely
     from shapely.geometry import LineString, Point, Polygon
@@ -470,6 +465,7 @@ class _Network:
             self.routable.update(refs)
             if not any_condition_holds(options.snap_exclude, way.tags):
                 snappable.update(refs)
+        self.xy = xy
         self.ids = sorted(snappable)
         self.points = [Point(xy[i]) for i in self.ids]
         self.tree = STRtree(self.points) if self.points else None
@@ -481,6 +477,88 @@ class _Network:
         indices, distances = self.tree.query_nearest(geometry, return_distance=True, all_matches=True)
         best = min(zip(distances.tolist(), (self.ids[i] for i in indices.tolist()), strict=True))
         return best[1], best[0]
+
+    def join(self, node_id: int) -> tuple[int, float] | None:
+        """A node itself when it is routable, else the snappable node nearest to it."""
+        from shapely.geometry import Point
+
+        if node_id in self.routable:
+            return node_id, 0.0
+        return self.nearest(Point(self.xy[node_id]))
+
+
+def _collect_carriers(
+    data: OsmData, xy: Mapping[int, tuple[float, float]], options: AddressOptions
+) -> tuple[list[_Carrier], list[_Carrier]]:
+    """(address carriers, buildings with entrances — for address nodes inside them)."""
+    from shapely.geometry import Point
+
+    nodes = data.nodes
+    carriers: list[_Carrier] = []
+    buildings: list[_Carrier] = []
+    areas: list[Way | Relation] = [*data.ways.values(), *data.relations.values()]
+    for area in areas:
+        tags = area.tags
+        if isinstance(area, Relation) and tags.get("type") not in ("multipolygon", "building"):
+            continue
+        has_address = "addr:housenumber" in tags or "addr:housename" in tags
+        if not has_address and "building" not in tags:
+            continue
+        geometry = _way_geometry(area, xy) if isinstance(area, Way) else _relation_geometry(area, data, xy)
+        if geometry is None:
+            continue
+        own_keys = {address_key(a) for a, *_ in _address_texts(tags, options.max_range_span)}
+        entrances = []
+        for ref in dict.fromkeys(_outline_nodes(area, data)):
+            node = nodes.get(ref)
+            if node is None or not _is_entrance(node.tags, options):
+                continue
+            node_keys = {address_key(a) for a, *_ in _address_texts(node.tags, options.max_range_span)}
+            # an entrance with another address of its own belongs to that address
+            if node_keys and not own_keys & node_keys:
+                continue
+            entrances.append(ref)
+        carrier = _Carrier("way" if isinstance(area, Way) else "relation", area, geometry, entrances)
+        if "building" in tags and entrances:
+            buildings.append(carrier)
+        if has_address:
+            carriers.append(carrier)
+    for node in nodes.values():
+        if "addr:housenumber" in node.tags or "addr:housename" in node.tags:
+            kind = "entrance" if _is_entrance(node.tags, options) else "node"
+            carriers.append(_Carrier(kind, node, Point(xy[node.id]), []))
+    return carriers, buildings
+
+
+def _carrier_nodes(
+    carrier: _Carrier, entrances: Sequence[int], network: _Network, data: OsmData, options: AddressOptions
+) -> tuple[dict[int, float], float | None]:
+    """The routable nodes of a carrier → their distances (best first), and the nearest one too far."""
+    found: list[tuple[int, float, int]] = []  # (rank: main entrance, other entrance, nearest; distance; node)
+    best_far: float | None = None
+
+    def consider(joined: tuple[int, float] | None, rank: int) -> None:
+        nonlocal best_far
+        if joined is None:
+            return
+        if joined[1] <= options.max_distance_m:
+            found.append((rank, joined[1], joined[0]))
+        else:
+            best_far = joined[1] if best_far is None else min(best_far, joined[1])
+
+    for ref in entrances:
+        consider(network.join(ref), 0 if data.nodes[ref].tags.get("entrance") == "main" else 1)
+    if not found:
+        element = carrier.element
+        if isinstance(element, Node):
+            consider(network.join(element.id), 2)
+        else:
+            consider(network.nearest(_outline(carrier.geometry)), 2)
+    found.sort()
+    chosen: dict[int, float] = {}
+    for _, distance, node_id in found:
+        chosen.setdefault(node_id, round(distance, 2))
+    return chosen, best_far
 
 
 def addresses_from_osm(
@@ -507,7 +585,6 @@ def addresses_from_osm(
         The entries (sorted by street, then house number), and what could not be placed.
     """
     from shapely import STRtree
-    from shapely.geometry import Point
 
     from .geo import LocalFrame
 
@@ -522,53 +599,12 @@ def addresses_from_osm(
     xy = {i: (float(x), float(y)) for i, x, y in zip(ids, xs.tolist(), ys.tolist(), strict=True)}
     network = _Network(data, walkable, xy, options)
 
-    # Buildings with entrances, for address nodes inside them (shops, offices).
-    carriers: list[_Carrier] = []
-    buildings: list[_Carrier] = []
-    incomplete: list[str] = []
-    areas: list[Way | Relation] = [*data.ways.values(), *data.relations.values()]
-    for area in areas:
-        tags = area.tags
-        is_area_relation = isinstance(area, Relation) and tags.get("type") in ("multipolygon", "building")
-        if isinstance(area, Relation) and not is_area_relation:
-            continue
-        has_address = "addr:housenumber" in tags or "addr:housename" in tags
-        if not has_address and "building" not in tags:
-            continue
-        geometry = _way_geometry(area, xy) if isinstance(area, Way) else _relation_geometry(area, data, xy)
-        if geometry is None:
-            continue
-        own = _address_texts(tags, options.max_range_span)
-        own_keys = {address_key(a) for a, *_ in own}
-        entrances = []
-        for ref in dict.fromkeys(_outline_nodes(area, data)):
-            node = nodes.get(ref)
-            if node is None or not _is_entrance(node.tags, options):
-                continue
-            node_texts = _address_texts(node.tags, options.max_range_span)
-            # an entrance with another address of its own belongs to that address
-            if node_texts and not own_keys & {address_key(a) for a, *_ in node_texts}:
-                continue
-            entrances.append(ref)
-        carrier = _Carrier("way" if isinstance(area, Way) else "relation", area, geometry, entrances)
-        if "building" in tags and entrances:
-            buildings.append(carrier)
-        if has_address:
-            carriers.append(carrier)
-    for node in nodes.values():
-        if "addr:housenumber" in node.tags or "addr:housename" in node.tags:
-            kind = "entrance" if _is_entrance(node.tags, options) else "node"
-            carriers.append(_Carrier(kind, node, Point(xy[node.id]), []))
+    carriers, buildings = _collect_carriers(data, xy, options)
     building_tree = STRtree([b.geometry for b in buildings]) if buildings else None
-
-    def join(point_id: int) -> tuple[int, float] | None:
-        if point_id in network.routable:
-            return point_id, 0.0
-        return network.nearest(Point(xy[point_id]))
 
     entries: list[AddressEntry] = []
     too_far: list[AddressProblem] = []
-    expanded = 0
+    incomplete: list[str] = []
     for carrier in carriers:
         element = carrier.element
         source = f"{element.type}/{element.id}"
@@ -583,27 +619,7 @@ def addresses_from_osm(
                 entrances = buildings[hits[0]].entrances
         elif carrier.kind == "entrance":
             entrances = [element.id]
-        found: list[tuple[int, float, int]] = []  # (node, distance, rank)
-        best_far: float | None = None
-        for ref in entrances:
-            joined = join(ref)
-            if joined is None:
-                continue
-            rank = 0 if nodes[ref].tags.get("entrance") == "main" else 1
-            if joined[1] <= options.max_distance_m:
-                found.append((joined[0], joined[1], rank))
-            else:
-                best_far = joined[1] if best_far is None else min(best_far, joined[1])
-        if not found:
-            nearest = join(element.id) if isinstance(element, Node) else network.nearest(_outline(carrier.geometry))
-            if nearest is not None and nearest[1] <= options.max_distance_m:
-                found.append((nearest[0], nearest[1], 2))
-            elif nearest is not None:
-                best_far = nearest[1] if best_far is None else min(best_far, nearest[1])
-        found.sort(key=lambda f: (f[2], f[1], f[0]))
-        chosen: dict[int, float] = {}
-        for node_id, distance, _ in found:
-            chosen.setdefault(node_id, round(distance, 2))
+        chosen, best_far = _carrier_nodes(carrier, entrances, network, data, options)
         if isinstance(element, Node):
             lat, lon = element.lat, element.lon
         else:
@@ -612,14 +628,12 @@ def addresses_from_osm(
             lat, lon = float(clat), float(clon)
         for address, number, name, range_ in texts:
             if not chosen:
-                best = round(best_far, 2) if best_far is not None else None
-                too_far.append(AddressProblem(address, source, best))
+                too_far.append(AddressProblem(address, source, None if best_far is None else round(best_far, 2)))
                 continue
-            street = _street_of(element.tags)
             entries.append(
                 AddressEntry(
                     address=address,
-                    street=street,
+                    street=_street_of(element.tags),
                     housenumber=number,
                     housename=name,
                     nodes=tuple(chosen),
@@ -634,6 +648,7 @@ def addresses_from_osm(
     # A number with a carrier of its own does not also come from a range.
     specific = {address_key(e.address) for e in entries if e.range is None}
     kept = []
+    expanded = 0
     for entry in entries:
         if entry.range is not None:
             if address_key(entry.address) in specific:
