@@ -59,6 +59,14 @@ def mesh(
     report: Annotated[
         Path | None, typer.Option("--report", help="Write the mesh report as JSON.", metavar="FILE.json")
     ] = None,
+    addresses: Annotated[
+        Path | None,
+        typer.Option(
+            "--addresses",
+            help="Also write the address list (.adr, or .json); it is stored in the .npz graph too.",
+            metavar="OUT.adr",
+        ),
+    ] = None,
 ) -> None:
     """Build the navigation graph from an augmented OSM map (SPEC §6, thesis §7.4–7.5).
 
@@ -104,6 +112,14 @@ def mesh(
         from sgd.plotting import plot_graph
 
         plot_graph(graph, plot)
+    if addresses is not None:
+        from sgd.addresses import write_address_list
+
+        write_address_list(result.addresses, addresses)
+    if addresses is not None:
+        from sgd.addresses import write_address_list
+
+        write_address_list(result.addresses, addresses)
     if report is not None:
         emit_json({"config": {"interpolate": interpolate, "min_width": min_width}, **result.report.as_dict()}, report)
-    message(f"sgd mesh: {result.report.summary()}")
+    message(f"sgd mesh: {result.report.summary()}; {len(result.addresses)} addresses")

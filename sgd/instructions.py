@@ -169,10 +169,6 @@ def _round_distance(metres: float) -> int:
     return int(5 * round(metres / 5))
 
 
-def _angle(g: NavGraph, a: int, b: int) -> float:
-    return math.atan2(float(g.y[b] - g.y[a]), float(g.x[b] - g.x[a]))
-
-
 def _modifier(turn_deg: float) -> str | None:
     size = abs(turn_deg)
     side = "left" if turn_deg > 0 else "right"
@@ -187,13 +183,38 @@ def _modifier(turn_deg: float) -> str | None:
     return "around"
 
 
+#: Turns are measured between points this far before and after a node (metres), so that the
+#: zig-zags of mapped junctions and lane changes do not read as turns.
+TURN_WINDOW_M = 6.0
+#: Events of one kind closer than this are announced once (a row of bollards).
+MERGE_M = 10.0
+
+
+def _point_at(xs: list[float], ys: list[float], cum: list[float], s: float) -> tuple[float, float]:
+    """The point at arc length s along a polyline (clamped to its ends)."""
+    if s <= 0:
+        return xs[0], ys[0]
+    if s >= cum[-1]:
+        return xs[-1], ys[-1]
+    lo, hi = 0, len(cum) - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if cum[mid] <= s:
+            lo = mid
+        else:
+            hi = mid
+    span = cum[hi] - cum[lo]
+    f = (s - cum[lo]) / span if span > 0 else 0.0
+    return xs[lo] + f * (xs[hi] - xs[lo]), ys[lo] + f * (ys[hi] - ys[lo])
+
+
 def instructions_for_route(route: Route, *, lang: str = "en") -> list[Instruction]:
     """The instructions of a route (see the module docstring)."""
     t = text_for(lang)
     g = route.graph
     path = route.path
     anchors = [int(g.anchor[i]) for i in path]
-    # the walk along the centrelines, with the path position where each centre node is reached
+    # the walk along the centrelines, with the distance at which each centre node is reached
     centre: list[int] = []
     reached_at: list[float] = []
     side_at: list[int] = []
@@ -208,9 +229,13 @@ def instructions_for_route(route: Route, *, lang: str = "en") -> list[Instructio
     total = route.length_m
     out: list[Instruction] = []
     last_at = 0.0
+    last_of_kind: dict[str, float] = {}
 
     def emit(kind: str, index: int, at: float, mod: str | None, template: str, **values: str) -> None:
         nonlocal last_at
+        if kind in ("barrier", "kerb", "crossing", "steps") and at - last_of_kind.get(kind, -1e9) < MERGE_M:
+            return  # the same thing again a few metres on: announced already
+        last_of_kind[kind] = at
         distance = at - last_at
         after = t["after"].format(distance=_round_distance(distance)) if distance >= 1.0 else t["now"]
         text = t[template].format(after=after, **values)
@@ -241,8 +266,28 @@ def instructions_for_route(route: Route, *, lang: str = "en") -> list[Instructio
     if len(centre) < 2:
         emit("arrive", 0, total, None, "arrive", dest=route.dest.label)
         return out
+    xs = [float(g.x[c]) for c in centre]
+    ys = [float(g.y[c]) for c in centre]
+    cum = [0.0]
+    for i in range(1, len(centre)):
+        cum.append(cum[-1] + math.hypot(xs[i] - xs[i - 1], ys[i] - ys[i - 1]))
+    degree = _centre_degree(g)
+    # the turn at each node, over a window, and only the strongest of nearby turns
+    turns = [0.0] * len(centre)
+    for i in range(1, len(centre) - 1):
+        ax, ay = _point_at(xs, ys, cum, cum[i] - TURN_WINDOW_M)
+        bx, by = _point_at(xs, ys, cum, cum[i] + TURN_WINDOW_M)
+        heading_in = math.atan2(ys[i] - ay, xs[i] - ax)
+        heading_out = math.atan2(by - ys[i], bx - xs[i])
+        turns[i] = math.degrees((heading_out - heading_in + math.pi) % (2 * math.pi) - math.pi)
+    keep_turn = [False] * len(centre)
+    for i in range(1, len(centre) - 1):
+        if abs(turns[i]) < 30:
+            continue
+        rivals = [j for j in range(len(centre)) if abs(cum[j] - cum[i]) < TURN_WINDOW_M and abs(turns[j]) >= 30]
+        keep_turn[i] = max(rivals, key=lambda j: (abs(turns[j]), -j)) == i
     first = edge_between(centre[0], centre[1])
-    bearing = (90.0 - math.degrees(_angle(g, centre[0], centre[1]))) % 360.0
+    bearing = (90.0 - math.degrees(math.atan2(ys[1] - ys[0], xs[1] - xs[0]))) % 360.0
     emit(
         "depart",
         0,
@@ -253,28 +298,34 @@ def instructions_for_route(route: Route, *, lang: str = "en") -> list[Instructio
         onto=onto(first, "onto"),
     )
     surface = int(g.surface[first]) if first >= 0 else -1
+    current_name = name_of(first)
     for i in range(1, len(centre) - 1):
-        a, b, c = centre[i - 1], centre[i], centre[i + 1]
+        b, c = centre[i], centre[i + 1]
         at = reached_at[i]
-        e_in, e_out = edge_between(a, b), edge_between(b, c)
-        turn = math.degrees((_angle(g, b, c) - _angle(g, a, b) + math.pi) % (2 * math.pi) - math.pi)
-        modifier = _modifier(turn)
+        e_out = edge_between(b, c)
         if g.curb[b] == g.curb[b] and g.curb[b] > 0:
             emit("kerb", i, at, None, "kerb", height=f"{g.curb[b] * 100:.0f}")
         if g.barrier[b]:
             name = g.barrier_names[int(g.barrier[b])]
-            side = "left" if side_at[i + 1 if i + 1 < len(side_at) else i] > 0 else "right"
+            side = "left" if side_at[min(i + 1, len(side_at) - 1)] > 0 else "right"
             emit("barrier", i, at, None, "barrier", barrier=_BARRIER[lang].get(name, name), side=t[side])
         if g.crossing[b]:
             emit("crossing", i, at, None, "crossing")
-        if modifier == "around":
-            emit("turn", i, at, "around", "around", onto=onto(e_out, "onto_turn"))
-        elif modifier is not None:
-            emit("turn", i, at, modifier, "turn", modifier=t[modifier], onto=onto(e_out, "onto_turn"))
-        elif e_in >= 0 and e_out >= 0 and name_of(e_out) and name_of(e_out) != name_of(e_in):
+        modifier = _modifier(turns[i]) if keep_turn[i] else None
+        if modifier is not None and (degree[b] >= 3 or abs(turns[i]) >= 45):
+            template = "around" if modifier == "around" else "turn"
+            values = (
+                {"onto": onto(e_out, "onto_turn")}
+                if template == "around"
+                else {"modifier": t[modifier], "onto": onto(e_out, "onto_turn")}
+            )
+            emit("turn", i, at, modifier, template, **values)
+            current_name = name_of(e_out) or current_name
+        elif e_out >= 0 and name_of(e_out) and name_of(e_out) != current_name:
             emit("continue", i, at, "straight", "continue", onto=onto(e_out, "onto_continue"))
+            current_name = name_of(e_out)
         if e_out >= 0:
-            if g.highway_names[int(g.highway[e_out])] == "steps" and (e_in < 0 or g.highway[e_in] != g.highway[e_out]):
+            if g.highway_names[int(g.highway[e_out])] == "steps":
                 emit("steps", i, at, None, "steps")
             new_surface = int(g.surface[e_out])
             if surface >= 0 and new_surface != surface and g.surface_names[new_surface]:
@@ -283,3 +334,13 @@ def instructions_for_route(route: Route, *, lang: str = "en") -> list[Instructio
             surface = new_surface
     emit("arrive", len(centre) - 1, total, None, "arrive", dest=route.dest.label)
     return out
+
+
+def _centre_degree(g: NavGraph) -> Any:
+    import numpy as np
+
+    degree = g.__dict__.get("_centre_degree")
+    if degree is None:
+        centre = g.edge_kind == EDGE_CENTRE
+        degree = g.__dict__["_centre_degree"] = np.bincount(g.source()[centre], minlength=g.n_nodes)
+    return degree

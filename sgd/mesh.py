@@ -97,6 +97,9 @@ class MeshConfig:
         The ``<nodelist>``'s name and version.
     require_augmented
         Refuse input that ``sgd augment`` has not processed.
+    addresses
+        Resolve the map's addresses (:func:`sgd.addresses.addresses_from_osm`) and store
+        the list in the graph (``meta["addresses"]``), keeping only nodes of the graph.
     """
 
     interpolate: float = 5.0
@@ -105,6 +108,7 @@ class MeshConfig:
     name: str = "lohmuehlenpark"
     version: str = "0.1"
     require_augmented: bool = True
+    addresses: bool = True
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.interpolate) and self.interpolate > 0):
@@ -147,6 +151,7 @@ class MeshReport:
 class MeshResult:
     graph: NavGraph
     report: MeshReport
+    addresses: list[Any] = field(default_factory=list)  # sgd.addresses.AddressEntry
 
 
 @dataclass
@@ -640,8 +645,35 @@ def mesh_osm(
             "attribution": "map data © OpenStreetMap contributors, ODbL 1.0",
         }
     )
+    entries = _addresses_in_graph(data, graph) if config.addresses else []
+    if entries:
+        from .addresses import address_list_json
+
+        graph.meta["addresses"] = address_list_json(entries)
     step(4, "meshing: done")
-    return MeshResult(graph, report)
+    return MeshResult(graph, report, entries)
+
+
+def _addresses_in_graph(data: OsmData, graph: NavGraph) -> list[Any]:
+    """The map's addresses, each with only the nodes the graph has (P-10 may have cut some)."""
+    from dataclasses import replace
+
+    from .addresses import addresses_from_osm
+
+    index = graph._id_index()
+    entries = []
+    for entry in addresses_from_osm(data).entries:
+        keep = [i for i, node in enumerate(entry.nodes) if node in index]
+        if not keep:
+            continue
+        distances = (
+            tuple(entry.distances_m[i] for i in keep)
+            if len(entry.distances_m) == len(entry.nodes)
+            else entry.distances_m
+        )
+        nodes = tuple(entry.nodes[i] for i in keep)
+        entries.append(replace(entry, nodes=nodes, distances_m=distances))
+    return entries
 
 
 def _count_narrow_ways(data: OsmData, config: MeshConfig) -> int:

@@ -346,7 +346,12 @@ class Router:
         nearest = self._nearest_eligible(px, py, eligible)
         if nearest is None:
             raise NoRouteError(f"{role} {p.describe()}: no usable node near it (all blocked)", reason="blocked")
-        return Snap(p, (nearest,), distance, p.describe())
+        # Other usable nodes within the snap distance are kept as fall-backs (nearest first): the
+        # nearest node may lie on a small separate piece of the network (a path around a pitch).
+        tree = self._kdtree()
+        around = [int(i) for i in tree.query_ball_point([px, py], max_snap_m) if eligible[i] and i != nearest]
+        around.sort(key=lambda i: (self.graph.x[i] - px) ** 2 + (self.graph.y[i] - py) ** 2)
+        return Snap(p, (nearest, *around), distance, p.describe())
 
     def _nearest_eligible(self, px: float, py: float, eligible: NDArray[np.bool_]) -> int | None:
         tree = self._kdtree()
@@ -473,13 +478,37 @@ class Router:
         costs = self.costs(chosen, at=when)
         start_snap = self.snap(start, costs=costs, max_snap_m=max_snap_m, role="start", blocked_nodes=blocked_nodes)
         dest_snap = self.snap(dest, costs=costs, max_snap_m=max_snap_m, role="destination", blocked_nodes=blocked_nodes)
-        source = start_snap.indices[0]
+        source, targets = self._pick_ends(start_snap, dest_snap)
         total, _which, path = self.search(
-            costs, source, dest_snap.indices, blocked_nodes=blocked_nodes, blocked_edges=blocked_edges
+            costs, source, targets, blocked_nodes=blocked_nodes, blocked_edges=blocked_edges
         )
         if path is None:
             raise self._explain(chosen, when, start_snap, dest_snap, blocked_nodes, blocked_edges)
         return Route.from_path(self.graph, costs, chosen, path, total, start_snap, dest_snap, at=when)
+
+    def _labels(self) -> NDArray[np.int32]:
+        labels = self.__dict__.get("_components")
+        if labels is None:
+            labels = self.__dict__["_components"] = self.graph.components()
+        return labels  # type: ignore[no-any-return]
+
+    def _pick_ends(self, start: Snap, dest: Snap) -> tuple[int, list[int]]:
+        """The start node and destination nodes to search between.
+
+        A position snaps to its nearest node, with the other nodes within the snap distance
+        as fall-backs; the first start candidate that shares a part of the network with some
+        destination candidate is used, and the destinations outside that part are dropped.
+        An address's nodes are all destinations (the cheapest wins).
+        """
+        if len(start.indices) == 1 and len(dest.indices) == 1:
+            return start.indices[0], list(dest.indices)
+        labels = self._labels()
+        dest_labels = {int(labels[t]) for t in dest.indices}
+        for source in start.indices:
+            label = int(labels[source])
+            if label in dest_labels:
+                return source, [t for t in dest.indices if labels[t] == label]
+        return start.indices[0], list(dest.indices)
 
     # -- why there is no route -----------------------------------------------------------
 
@@ -492,9 +521,7 @@ class Router:
         blocked_nodes: NDArray[np.uint8] | None,
         blocked_edges: NDArray[np.uint8] | None,
     ) -> NoRouteError:
-        labels = self.__dict__.get("_components")
-        if labels is None:
-            labels = self.__dict__["_components"] = self.graph.components()
+        labels = self._labels()
         what = f"from {start.label} to {dest.label}"
         if not any(labels[start.indices[0]] == labels[t] for t in dest.indices):
             return NoRouteError(

@@ -33,7 +33,7 @@ def test_mesh_writes_nav_graph_plot(t_osm: Path, tmp_path: Path, run_sgd) -> Non
     # edges: 15 segments ×2 (centre) + 15×2 lanes ×2 + 33 links ×2 + a ring of 3 ×2
     assert result.stderr == (
         "sgd mesh: 49 nodes (4 original, 12 interpolated, 33 lane nodes, 0 clamped), 162 directed edges, "
-        "2 ways (0 too narrow for lanes), 1 components\n"
+        "2 ways (0 too narrow for lanes), 1 components; 0 addresses\n"
     )
     nav = read_nav(tmp_path / "t.nav")
     npz = load_graph(tmp_path / "t.npz")
