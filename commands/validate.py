@@ -191,7 +191,7 @@ def render_report(report: QualityReport, *, max_findings: int = 100) -> Any:
     shown = report.findings if max_findings == 0 else report.findings[:max_findings]
     if shown:
         more = len(report.findings) - len(shown)
-        listing = Table(box=box.SIMPLE_HEAD, pad_edge=False)
+        listing = Table(box=box.SIMPLE_HEAD, pad_edge=False, show_edge=False)
         listing.add_column("severity")
         listing.add_column("check")
         listing.add_column("finding", overflow="fold")

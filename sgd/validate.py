@@ -775,7 +775,9 @@ class _Validator:
                 p, s, other = p[keep], s[keep], other[keep]
             if len(p):
                 distance = shapely.distance(points[p], self.segments[s])
-                order = np.lexsort((distance, p))
+                # Nearest way first; equally near ways (to the millimetre) by id, so the report is stable.
+                other_ids = np.array([net.ways[k].id for k in other.tolist()], dtype=np.int64)
+                order = np.lexsort((other_ids, np.round(distance, 3), p))
                 first = order[np.r_[True, p[order][1:] != p[order][:-1]]]
                 for n in first.tolist():
                     e = int(ends[p[n]])

@@ -1,0 +1,122 @@
+"""`sgd validate` on a real city (Monaco, tests/data/osm): findings checked against the raw data.
+
+Every finding is re-derived here from the file itself, by other means than the validator's
+(a plain graph search, shapely on degree coordinates, geodesic distances), so the checks are
+shown to find real problems in real data — not merely to run.
+"""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import pytest
+import shapely
+
+from sgd.geo import geodesic_distance_m
+from sgd.model import OsmData
+from sgd.osmio import read_osm
+from sgd.validate import QualityReport, validate_file
+
+MONACO = Path(__file__).parent / "data" / "osm" / "monaco.osm.gz"
+
+
+@pytest.fixture(scope="module")
+def city() -> OsmData:
+    return read_osm(MONACO)
+
+
+@pytest.fixture(scope="module")
+def report() -> QualityReport:
+    return validate_file(MONACO)
+
+
+def highways(city: OsmData) -> dict[int, list[int]]:
+    return {w.id: w.nodes for w in city.ways.values() if "highway" in w.tags}
+
+
+def found(report: QualityReport, check: str) -> list:
+    return [f for f in report.findings if f.check == check]
+
+
+def test_counts(report: QualityReport, city: OsmData) -> None:
+    assert report.data["nodes"] == len(city.nodes) == 13_739
+    assert report.data["highway_ways"] == len(highways(city))
+    assert report.element("completeness").figures["without_surface"] == sum(
+        "surface" not in w.tags for w in city.ways.values() if "highway" in w.tags
+    )
+
+
+def test_every_id_is_real(report: QualityReport, city: OsmData) -> None:
+    for finding in report.findings:
+        for ref in finding.ids:
+            kind, _, number = ref.partition("/")
+            assert city.get(kind, int(number)) is not None, (finding.check, ref)  # type: ignore[arg-type]
+
+
+def test_duplicate_nodes_are_within_two_centimetres(report: QualityReport, city: OsmData) -> None:
+    duplicates = found(report, "duplicate-node")
+    assert duplicates
+    for finding in duplicates:
+        a, b = (city.nodes[int(ref.split("/")[1])] for ref in finding.ids[:2])
+        assert a.id != b.id
+        assert float(geodesic_distance_m(a.lat, a.lon, b.lat, b.lon)) <= 0.02
+
+
+def test_crossings_really_cross_without_a_shared_node(report: QualityReport, city: OsmData) -> None:
+    ways = highways(city)
+    crossings = found(report, "crossing-ways")
+    assert crossings
+    for finding in crossings:
+        first, second = (int(ref.split("/")[1]) for ref in finding.ids)
+        lines = [shapely.LineString([(city.nodes[n].lon, city.nodes[n].lat) for n in ways[w]]) for w in (first, second)]
+        assert lines[0].intersects(lines[1])
+        point = shapely.Point(finding.lon, finding.lat)
+        assert lines[0].distance(point) < 1e-6 and lines[1].distance(point) < 1e-6
+        # no node of one way sits at the crossing point as a node of the other
+        shared = set(ways[first]) & set(ways[second])
+        assert all(shapely.Point(city.nodes[n].lon, city.nodes[n].lat).distance(point) > 1e-6 for n in shared)
+
+
+def test_unconnected_ends_are_ends_near_another_highway(report: QualityReport, city: OsmData) -> None:
+    ways = highways(city)
+    uses: dict[int, int] = {}
+    for refs in ways.values():
+        for ref in refs:
+            uses[ref] = uses.get(ref, 0) + 1
+    ends = found(report, "unconnected-end")
+    assert ends
+    for finding in ends:
+        node_id, way_id, other_id = (int(ref.split("/")[1]) for ref in finding.ids)
+        assert node_id in (ways[way_id][0], ways[way_id][-1])
+        assert uses[node_id] == 1
+        node = city.nodes[node_id]
+        other = ways[other_id]
+        # the nearest vertex of the other way is within the snap distance plus its segment length
+        nearest = min(
+            float(geodesic_distance_m(node.lat, node.lon, city.nodes[n].lat, city.nodes[n].lon)) for n in other
+        )
+        stated = float(finding.message.split(", ")[1].split(" m from")[0])
+        assert stated <= 10.0 and stated <= nearest + 0.05  # the message rounds to 0.1 m
+
+
+def test_components_agree_with_a_plain_search(report: QualityReport, city: OsmData) -> None:
+    neighbours: dict[int, set[int]] = {}
+    for refs in highways(city).values():
+        for a, b in itertools.pairwise(refs):
+            neighbours.setdefault(a, set()).add(b)
+            neighbours.setdefault(b, set()).add(a)
+    seen: set[int] = set()
+    sizes = []
+    for start in neighbours:
+        if start not in seen:
+            seen.add(start)
+            stack, size = [start], 0
+            while stack:
+                size += 1
+                for other in neighbours[stack.pop()] - seen:
+                    seen.add(other)
+                    stack.append(other)
+            sizes.append(size)
+    assert report.element("logical_consistency").figures["components"] == len(sizes) > 1
+    assert len(found(report, "disconnected-component")) == len(sizes) - 1
