@@ -132,7 +132,6 @@ _CHECK_LIST = (
 )
 #: Every check by id (read-only).
 CHECKS: Mapping[str, Check] = MappingProxyType({c.id: c for c in _CHECK_LIST})
-_CHECK_ORDER = {c.id: i for i, c in enumerate(_CHECK_LIST)}
 
 
 class QualityGateError(SgdError, RuntimeError):

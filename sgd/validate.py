@@ -47,11 +47,10 @@ from .fileio import PathLike, display_name
 from .geo import LocalFrame
 from .model import Element, Node, OsmData, Relation, Way
 from .quality import (
-    _CHECK_ORDER,
-    _SEVERITY_RANK,
     CHECKS,
     ELEMENTS,
     RATINGS,
+    SEVERITIES,
     FigureValue,
     Finding,
     QualityElement,
@@ -91,6 +90,8 @@ log = logging.getLogger(__name__)
 # A score (a share in [0, 1]) → rating; the same thresholds for every score-rated element.
 _SCORE_THRESHOLDS = ((0.95, "very_good"), (0.85, "good"), (0.60, "sufficient"))
 _SCORE_RULE = "≥ 0.95 very good, ≥ 0.85 good, ≥ 0.60 sufficient, else poor"
+_SEVERITY_RANK = {s: i for i, s in enumerate(SEVERITIES)}
+_CHECK_ORDER = {c: i for i, c in enumerate(CHECKS)}
 _YEAR_S = 365.25 * 86400.0
 _NO_TIME = np.iinfo(np.int64).min  # "no timestamp" in int64 epoch-second arrays
 
@@ -182,12 +183,12 @@ class ValidateConfig:
             value = getattr(self, item.name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ParameterError(f"{item.name}: must be a positive number, got {value!r}")
-        if self.as_of is not None and self.as_of.tzinfo is None:
-            raise ParameterError("as_of: must be timezone-aware (UTC)")
+        if self.as_of is not None and not (isinstance(self.as_of, datetime) and self.as_of.tzinfo is not None):
+            raise ParameterError(f"as_of: must be a timezone-aware datetime, got {self.as_of!r}")
 
     def to_dict(self) -> dict[str, Any]:
-        data: dict[str, Any] = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "as_of"}
-        return data
+        """The thresholds by name (``as_of`` is reported on its own)."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "as_of"}
 
 
 # -- reading: compact arrays instead of one object per node ----------------------------------------
@@ -262,17 +263,13 @@ class _Collector:
         elif isinstance(element, Way):
             self.counts["ways"] += 1
             tags = element.tags
-            if "highway" in tags:
-                if tags.get("sgd:walkable") == "no":
-                    self.not_walkable += 1
-                    return
-                record = _WayRec(element.id, np.asarray(element.nodes, dtype=np.int64), tags, 0)
-                record.time = _epoch(element.meta.get("timestamp"))
-                self.highways.append(record)
-            elif _is_address(tags):
-                record = _WayRec(element.id, np.asarray(element.nodes, dtype=np.int64), tags, 0)
-                record.time = _epoch(element.meta.get("timestamp"))
-                self.address_ways.append(record)
+            if "highway" in tags and tags.get("sgd:walkable") == "no":
+                self.not_walkable += 1
+            elif "highway" in tags or _is_address(tags):
+                record = _WayRec(
+                    element.id, np.asarray(element.nodes, dtype=np.int64), tags, _epoch(element.meta.get("timestamp"))
+                )
+                (self.highways if "highway" in tags else self.address_ways).append(record)
             else:
                 self.other_way_refs[element.id] = array("q", element.nodes)
         elif isinstance(element, Relation):
@@ -462,6 +459,7 @@ class _Validator:
         self.error_ways: set[int] = set()
         self._tree: Any = None
         self._segments: Any = None
+        self._ends: NDArray[np.bool_] | None = None
         # Scores the ratings are derived from, set by the checks.
         self.surface_share: float | None = None
         self.address_share: float | None = None
@@ -557,15 +555,7 @@ class _Validator:
         from scipy.spatial import cKDTree
 
         net = self.net
-        candidates = set(np.flatnonzero(net.is_nav).tolist())
-        tagged = net.lookup(np.fromiter(net.node_tags.keys(), dtype=np.int64, count=len(net.node_tags)))
-        for i, node_id in zip(tagged.tolist(), net.node_tags, strict=True):
-            tags = net.node_tags[node_id]
-            if i >= 0 and (
-                "barrier" in tags or "kerb" in tags or "curb" in tags or "entrance" in tags or _is_address(tags)
-            ):
-                candidates.add(i)
-        index = np.array(sorted(candidates), dtype=np.int64)
+        index = np.array([i for _, i in self._navigation_nodes(point_features=True)], dtype=np.int64)
         groups = 0
         if len(index) > 1:
             tree = cKDTree(np.stack([net.x[index], net.y[index]], axis=1))
@@ -657,10 +647,10 @@ class _Validator:
             a1, b1, a2, b2 = net.seg_a[i], net.seg_b[i], net.seg_a[j], net.seg_b[j]
             share = (a1 == a2) | (a1 == b2) | (b1 == a2) | (b1 == b2)
             i, j = i[~share], j[~share]
+            # Segments of one way are at one height; other pairs meet only at the same height.
+            keep = net.height_code[net.seg_way[i]] == net.height_code[net.seg_way[j]]
+            i, j = i[keep], j[keep]
             same_way = net.seg_way[i] == net.seg_way[j]
-            same_height = net.height_code[net.seg_way[i]] == net.height_code[net.seg_way[j]]
-            keep = same_way | same_height
-            i, j, same_way = i[keep], j[keep], same_way[keep]
             if len(i):
                 points = shapely.centroid(shapely.intersection(self.segments[i], self.segments[j]))
                 px, py = shapely.get_x(points), shapely.get_y(points)
@@ -730,6 +720,8 @@ class _Validator:
 
     def _end_mask(self) -> NDArray[np.bool_]:
         """Nodes that end a navigation way and occur nowhere else in the network."""
+        if self._ends is not None:
+            return self._ends
         net = self.net
         mask = np.zeros(net.n, dtype=bool)
         for idx in net.way_idx:
@@ -737,6 +729,7 @@ class _Validator:
                 for end in (idx[0], idx[-1]):
                     if end >= 0 and net.occurrence[end] == 1:
                         mask[end] = True
+        self._ends = mask
         return mask
 
     def check_unconnected_ends(self) -> dict[str, FigureValue]:
@@ -900,14 +893,16 @@ class _Validator:
         }
         return figures, details
 
-    def _navigation_nodes(self) -> list[tuple[int, int]]:
-        """(id, index) of highway nodes, barriers and kerbs, by id."""
+    def _navigation_nodes(self, *, point_features: bool = False) -> list[tuple[int, int]]:
+        """(id, index) of highway nodes, barriers and kerbs (and with ``point_features`` also
+        entrances and address nodes), in index order."""
         net = self.net
+        keys = ("barrier", "kerb", "curb", "kerb:height") + (("entrance",) if point_features else ())
         chosen = set(np.flatnonzero(net.is_nav).tolist())
         tagged_ids = np.fromiter(net.node_tags.keys(), dtype=np.int64, count=len(net.node_tags))
         for i, node_id in zip(net.lookup(tagged_ids).tolist(), tagged_ids.tolist(), strict=True):
             tags = net.node_tags[node_id]
-            if i >= 0 and ("barrier" in tags or "kerb" in tags or "curb" in tags or "kerb:height" in tags):
+            if i >= 0 and (any(k in tags for k in keys) or (point_features and _is_address(tags))):
                 chosen.add(i)
         return [(int(net.node_id[i]), i) for i in sorted(chosen)]
 
@@ -1126,7 +1121,7 @@ class _Validator:
     def check_reference(self, reference: Reference | None) -> dict[str, FigureValue]:
         import shapely
 
-        empty: dict[str, FigureValue] = {
+        figures: dict[str, FigureValue] = {
             "reference": None,
             "method": None,
             "samples": 0,
@@ -1136,12 +1131,12 @@ class _Validator:
             "offset_max_m": None,
         }
         if reference is None:
-            return empty
+            return figures
         net = self.net
-        empty["reference"] = reference.name
+        figures["reference"] = reference.name
         if net.frame is None or not len(net.seg_a):
-            empty["method"] = "no highway in the data"
-            return empty
+            figures["method"] = "no highway in the data"
+            return figures
         frame = net.frame
         nav_ids = set(net.node_id[net.is_nav].tolist())
         shared = [nid for nid in reference.node_positions if nid in nav_ids]
@@ -1190,11 +1185,11 @@ class _Validator:
             near_way = np.full(samples, -1, dtype=np.int64)
             near_way[hit_idx[0]] = net.seg_way[hit_idx[1]]
         matched = offsets[matched_mask]
-        empty.update(method=method, samples=samples, matched=len(matched))
+        figures.update(method=method, samples=samples, matched=len(matched))
         if not len(matched):
-            return empty
+            return figures
         self.offset_p95 = float(np.percentile(matched, 95))
-        empty.update(
+        figures.update(
             offset_median_m=float(np.median(matched)), offset_p95_m=self.offset_p95, offset_max_m=float(matched.max())
         )
         limit = self.config.offset_limit_m
@@ -1210,7 +1205,7 @@ class _Validator:
                 f"way {net.ways[k].id}: {int(on_way.sum())} reference point(s) more than {limit:g} m away "
                 f"(max {_fmt_m(float(offsets[worst]))}, {method})",
             )
-        return empty
+        return figures
 
     def _node_way(self, i: int) -> int:
         pairs = self.net.node_way_pairs
