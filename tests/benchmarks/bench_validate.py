@@ -8,7 +8,9 @@ a fresh process, measuring wall time and peak RSS (ru_maxrss of the child):
 - ``sgd validate BIG.osm --format json -o /dev/null --fail-on never`` (every check);
 - the peers a user would otherwise reach for, on the same file in the same run:
   osmium (pyosmium) just reading it, and osmium reading + a networkx graph of the
-  highway ways + ``networkx.connected_components`` — only one of sgd's checks.
+  highway ways + ``networkx.connected_components`` — only one of sgd's checks;
+- for memory, ``sgd.osmio.read_osm`` of the same file (every element as an object),
+  which is what holding the file instead of streaming it would cost before any check.
 
 Run on demand: ``python tests/benchmarks/bench_validate.py [--tiles 11,22]``.
 """
@@ -39,6 +41,12 @@ n = w = 0
 for obj in osmium.FileProcessor(sys.argv[1]):
     n += obj.is_node(); w += obj.is_way()
 print(n, w)
+"""
+
+READ_OSM = """
+import sys
+from sgd.osmio import read_osm
+print(read_osm(sys.argv[1]).counts())
 """
 
 PEER_NETWORKX = """
@@ -106,7 +114,7 @@ def main() -> None:
     sgd = str(Path(sys.executable).parent / "sgd")
     print(
         f"{'nodes':>9} {'MB':>5} | {'sgd validate':>20} | {'osmium read':>20} | {'osmium+networkx components':>28}"
-        f" | {'time ratio':>10}"
+        f" | {'time ratio':>10} | {'read_osm (objects)':>20}"
     )
     with tempfile.TemporaryDirectory() as tmp:
         for tiles in (int(t) for t in args.tiles.split(",")):
@@ -118,9 +126,11 @@ def main() -> None:
             )
             read = measure([sys.executable, "-c", PEER_OSMIUM, str(path)])
             components = measure([sys.executable, "-c", PEER_NETWORKX, str(path)])
+            objects = measure([sys.executable, "-c", READ_OSM, str(path)])
             print(
                 f"{nodes:9d} {size:5.0f} | {ours[1]:7.1f} s {ours[0]:7.0f} MB | {read[1]:7.1f} s {read[0]:7.0f} MB | "
-                f"{components[1]:11.1f} s {components[0]:9.0f} MB | {ours[1] / components[1]:9.1f}×"
+                f"{components[1]:11.1f} s {components[0]:9.0f} MB | {ours[1] / components[1]:9.1f}× | "
+                f"{objects[1]:7.1f} s {objects[0]:7.0f} MB"
             )
             path.unlink()
 
