@@ -48,7 +48,10 @@ def validate(
     address_distance: Annotated[
         float,
         typer.Option(
-            "--address-distance", help="An address farther from every routable node is unreachable, metres.", min=0.01
+            "--address-distance",
+            help="An address farther from every routable node is unreachable, metres.",
+            metavar="M",
+            min=0.01,
         ),
     ] = 50.0,
     max_age: Annotated[

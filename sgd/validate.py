@@ -814,7 +814,7 @@ class _Validator:
         net = self.net
         nav = np.flatnonzero(net.is_nav)
         if not len(nav):
-            return {"components": 0, "largest_component_share": None}
+            return {"components": 0, "largest_component_ways": 0, "largest_component_share": None}
         graph = coo_matrix((np.ones(len(net.seg_a)), (net.seg_a, net.seg_b)), shape=(net.n, net.n))
         _, labels = connected_components(graph, directed=False)
         nav_labels = labels[nav]

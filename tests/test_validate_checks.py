@@ -165,6 +165,17 @@ def test_end_of_a_spur_joined_to_the_way_is_not_reported() -> None:
     assert not only(report, "unconnected-end")
 
 
+def test_end_touching_a_way_without_a_node_is_an_unconnected_end() -> None:
+    #  1 ------- + ------- 2       way 3: 9-10 ends exactly on way 1's bottom edge at (30, 0),
+    #            |                 but (30, 0) is no node of way 1: a T without a junction
+    #            9
+    report = validate_sketch(nodes=nodes(n9=(30, -20), n10=(30, 0)), ways=ways(w3=([9, 10], FOOT)))
+    assert [(f.check, f.ids) for f in report.findings if f.check in ("unconnected-end", "crossing-ways")] == [
+        ("unconnected-end", ("node/10", "way/3", "way/1"))
+    ]
+    assert only(report, "unconnected-end")[0].message.startswith("way 3 ends at node 10, 0.0 m from way 1")
+
+
 def test_crossing_ways_without_a_shared_node() -> None:
     #            9
     #            |

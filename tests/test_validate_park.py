@@ -195,3 +195,13 @@ def test_geojson_has_one_feature_per_finding(report: QualityReport) -> None:
         assert feature["geometry"] == {"type": "Point", "coordinates": [round(finding.lon, 7), round(finding.lat, 7)]}
         assert feature["properties"]["ids"] == ",".join(finding.ids)
         assert feature["properties"]["check"] == finding.check
+
+
+def test_schema_is_the_same_for_empty_data(report: QualityReport) -> None:
+    empty = validate_osm(OsmData(), config=ValidateConfig(as_of=AS_OF)).to_dict()
+    full = report.to_dict()
+    assert list(empty) == list(full)
+    assert list(empty["data"]) == list(full["data"])
+    for name, element in full["elements"].items():
+        assert list(empty["elements"][name]["figures"]) == list(element["figures"]), name
+        assert list(empty["elements"][name]["details"]) == list(element["details"]), name
