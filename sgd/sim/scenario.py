@@ -273,12 +273,12 @@ class AutopilotConfig:
 
 
 def _default_autopilot() -> AutopilotConfig:
-    # A loop through Lohmühlenpark: west path, past BT21, south lawn (nodes of the embedded map).
+    # A 505 m loop through Lohmühlenpark: the west path, along BT21, the sett street, the south lawn.
     return AutopilotConfig(via=tuple(Position(node=n) for n in _DEFAULT_LOOP))
 
 
 # Footway nodes of the embedded Lohmühlenpark extract; the loop passes Berliner Tor 21.
-_DEFAULT_LOOP: tuple[int, ...] = (1385455690, 1385455727, 2306557386, 1385455705)
+_DEFAULT_LOOP: tuple[int, ...] = (3346089308, 3693915194, 5018571331, 752086203, 5126613807)
 
 
 @dataclass(frozen=True, slots=True)
