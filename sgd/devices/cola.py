@@ -359,6 +359,13 @@ class ColaCodec:
         self._buf = bytearray()
         self._skip = False
 
+    def reset(self) -> None:
+        """Forget a partial telegram (a new connection starts afresh); it is counted as truncated."""
+        if self._buf and not self._skip:
+            self.stats.reject("truncated", bytes(self._buf))
+        self._buf.clear()
+        self._skip = False
+
     def feed(self, data: bytes, t_host: float | None = None) -> list[Message]:
         """Decode a chunk; return the telegrams it completed."""
         buf = self._buf
@@ -378,7 +385,7 @@ class ColaCodec:
             self._skip = False
             end = buf.find(b"\x03", 1)
             restart = buf.find(b"\x02", 1)
-            if 0 < restart and (end < 0 or restart < end):
+            if restart > 0 and (end < 0 or restart < end):
                 # A new STX before the ETX: the telegram before it was cut off.
                 self.stats.reject("truncated", bytes(buf[:restart]))
                 del buf[:restart]

@@ -2,7 +2,8 @@
 
 USB serial 115200 8N1, one JSON object per line (SPEC §9.1)::
 
-    {"s_id": "bno055a", "time": 16572, "cal": 255, "acc": [ax, ay, az], "gyr": […], "euler": [roll, pitch, heading], "mag": […]}
+    {"s_id": "bno055a", "time": 16572, "cal": 255, "acc": [ax, ay, az], "gyr": […],
+     "euler": [roll, pitch, heading], "mag": […]}      (one line on the wire)
     {"s_id": "bno055b", "temp": 24}
     {"s_id": "laser1d", "range": 412, "status": 0, "peak": 3.1, "amb": 0.2}
 
@@ -124,6 +125,15 @@ def decode_feather_object(obj: dict[str, Any], *, t_host: float | None = None) -
     raise ValueError(f"unknown s_id {sid!r}")
 
 
+def _after_junk(line: bytes, marker: bytes, stats: CodecStats) -> bytes:
+    """A line whose start was glued to junk (a lost line end): reject the junk, keep the rest."""
+    at = line.rfind(marker)
+    if at > 0 and line[:at].strip():
+        stats.reject("garbage", line[:at])
+        return line[at:]
+    return line
+
+
 class FeatherCodec:
     """Incremental decoder of the Feather M0's JSON lines (IMU, IMU temperature, laser)."""
 
@@ -135,6 +145,7 @@ class FeatherCodec:
         """Decode a chunk; return the messages of the lines it completed."""
         out: list[Message] = []
         for line in self._lines.feed(data):
+            line = _after_junk(line, b'{"s_id"', self.stats)
             try:
                 obj = json.loads(line.decode("utf-8"), parse_constant=_reject_constant)
             except (UnicodeDecodeError, ValueError, RecursionError):
@@ -177,9 +188,15 @@ def encode_feather(msg: ImuSample | ImuTemperature | LaserRange) -> bytes:
             d["temp"] = msg.temp_c
     elif isinstance(msg, LaserRange):
         d = {"s_id": "laser1d"}
-        for key, value in (("range", msg.range_mm), ("status", msg.status), ("peak", msg.peak), ("amb", msg.amb)):
-            if value is not None:
-                d[key] = value
+        fields: tuple[tuple[str, float | int | None], ...] = (
+            ("range", msg.range_mm),
+            ("status", msg.status),
+            ("peak", msg.peak),
+            ("amb", msg.amb),
+        )
+        for key, num in fields:
+            if num is not None:
+                d[key] = num
     else:
         raise TypeError(f"not a Feather message: {type(msg).__name__}")
     return (json.dumps(d, separators=(", ", ": "), allow_nan=False) + "\r\n").encode("ascii")
