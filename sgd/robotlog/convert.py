@@ -142,6 +142,7 @@ class RecordConverter:
         self._clocks: dict[str, DeviceClock] = {}
         self._gst: tuple[float, float, float] | None = None
         self._touch_t: float | None = None
+        self._fix_time: object = None
 
     def _clock(self, name: str) -> DeviceClock:
         clock = self._clocks.get(name)
@@ -234,6 +235,11 @@ class RecordConverter:
         return []
 
     def _fix(self, fix: GpsFix, t_host: float) -> list[Record]:
+        # One record per receiver epoch: until it has learnt which sentence ends a cycle, the
+        # codec (like gpsd) reports the first cycle sentence by sentence.
+        if fix.time is not None and fix.time == self._fix_time:
+            return []
+        self._fix_time = fix.time
         t = fix.time.timestamp() if fix.time is not None else t_host
         status = {
             "timestamp": stamp(t),

@@ -169,14 +169,15 @@ def format_info(info: LogInfo) -> str:
         + (", truncated (read up to the last complete chunk)" if info.truncated else "")
         + ("" if info.indexed or info.truncated else ", no index"),
     ]
-    header = f"{'topic':<20} {'schema':<22} {'count':>7} {'rate Hz':>8} {'duration s':>10} {'max gap s':>9} {'gaps':>5}"
+    width = max([20, *(len(s.topic) for s in info.streams)])
+    header = f"{'topic':<{width}} {'schema':<22} {'count':>7} {'rate Hz':>8} {'duration s':>10} {'max gap s':>9} {'gaps':>5}"
     lines.append(header)
     for s in info.streams:
         rate = f"{s.rate_hz:.2f}" if s.rate_hz is not None else "-"
         longest = f"{s.max_interval:.3f}" if s.max_interval is not None else "-"
         schema = s.schema or f"raw ({s.bytes} B)"
         lines.append(
-            f"{s.topic:<20} {schema:<22} {s.count:>7} {rate:>8} {s.duration:>10.3f} {longest:>9} {len(s.gaps):>5}"
+            f"{s.topic:<{width}} {schema:<22} {s.count:>7} {rate:>8} {s.duration:>10.3f} {longest:>9} {len(s.gaps):>5}"
         )
     for s in info.streams:
         for gap in s.gaps[:5]:

@@ -452,14 +452,16 @@ class Simulator:
             self._watchdog.command(cmd, self.time)
         return cmd
 
-    def _autopilot_command(self) -> None:
+    def _autopilot_command(self) -> WheelCommand:
         assert self.autopilot is not None
         v, w = self.autopilot.velocity(self.x, self.y, self.yaw)
         wheels = self.scenario.wheels
         # The autopilot uses the nominal model (it does not know the errors).
         right = (v + w * wheels.track / 2) / wheels.circumference * wheels.right_factor
         left = (v - w * wheels.track / 2) / wheels.circumference * wheels.left_factor
-        self._watchdog.command(WheelCommand(clamp_wheel(right), clamp_wheel(left)), self.time)
+        cmd = WheelCommand(clamp_wheel(right), clamp_wheel(left))
+        self._watchdog.command(cmd, self.time)
+        return cmd
 
     # -- physics ---------------------------------------------------------------------------
 
@@ -512,8 +514,8 @@ class Simulator:
         th = self._epoch + t
         cfg = self.scenario
         if name == "autopilot":
-            self._autopilot_command()
-            return []
+            cmd = self._autopilot_command()
+            return [Reading("motor", t, replace(cmd, t_host=th))]
         if name == "gps":
             c, s = math.cos(self.yaw), math.sin(self.yaw)
             ax, ay, az = cfg.gnss.antenna
@@ -552,8 +554,9 @@ class Simulator:
             noise = cfg.motor.speed_noise
 
             def wheel(m: float) -> int:
-                # Standing still reads exactly 0 (the thesis: no noise at rest).
-                return 0 if abs(m) < 0.5 else int(round(m + rng.normal(0, noise)))
+                # The controller reports the speed's magnitude, 0…1000 (the direction is the host's
+                # command); standing still reads exactly 0 (the thesis: no noise at rest).
+                return 0 if abs(m) < 0.5 else min(int(round(abs(m) + rng.normal(0, noise))), 1000)
 
             report = MotorReport(
                 time_ms=self._ms("motor"),
