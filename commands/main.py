@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from . import fetch
+from . import fetch, log
 from .common import configure_logging
 
 app = typer.Typer(
@@ -22,6 +22,7 @@ app = typer.Typer(
 
 # Only subcommands that work are registered (``sgd --help`` lists exactly these).
 app.command("fetch", no_args_is_help=False)(fetch.fetch)
+app.add_typer(log.app, name="log")
 
 
 def _version(value: bool) -> None:

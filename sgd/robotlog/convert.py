@@ -24,7 +24,7 @@ topic               schema                    from
 
 Sample times (the MCAP *publish time*) come from the devices' own clocks where they have one
 (the Feather's, the strips' and the controller's milliseconds, the lidar's microseconds, the
-receiver's UTC), mapped to the host clock by :class:`DeviceClock`; the *log time* is when the
+receiver's UTC), mapped onto the host clock by :class:`DeviceClock`; the *log time* is when the
 host received the bytes. Rates and gaps are judged on the sample times, which do not jitter
 with USB buffering.
 """
@@ -142,7 +142,7 @@ class RecordConverter:
         self._clocks: dict[str, DeviceClock] = {}
         self._gst: tuple[float, float, float] | None = None
         self._touch_t: float | None = None
-        self._fix_time: object = None
+        self._pending_fix: tuple[GpsFix, float] | None = None
 
     def _clock(self, name: str) -> DeviceClock:
         clock = self._clocks.get(name)
@@ -235,12 +235,26 @@ class RecordConverter:
         return []
 
     def _fix(self, fix: GpsFix, t_host: float) -> list[Record]:
-        # One record per receiver epoch: until it has learnt which sentence ends a cycle, the
-        # codec (like gpsd) reports the first cycle sentence by sentence.
-        if fix.time is not None and fix.time == self._fix_time:
+        # One record per receiver epoch, the most complete one: until it has learnt which
+        # sentence ends a cycle, the codec (like gpsd) reports the first cycle sentence by
+        # sentence. So a fix is held until one of another epoch arrives (or :meth:`finish`).
+        if fix.time is None:
+            return self._fix_records(fix, t_host)
+        pending = self._pending_fix
+        self._pending_fix = (fix, t_host)
+        if pending is None or pending[0].time == fix.time:
             return []
-        self._fix_time = fix.time
-        t = fix.time.timestamp() if fix.time is not None else t_host
+        return self._fix_records(*pending)
+
+    def finish(self) -> list[Record]:
+        """Records still held back (the last GPS epoch); call once at the end of a stream."""
+        pending, self._pending_fix = self._pending_fix, None
+        return self._fix_records(*pending) if pending is not None else []
+
+    def _fix_records(self, fix: GpsFix, t_host: float) -> list[Record]:
+        # The receiver's UTC, mapped onto the host clock like every other device clock (a
+        # wrong host clock must not tear the GPS apart from the other streams).
+        t = self._clock("gps").to_host(fix.time.timestamp(), t_host) if fix.time is not None else t_host
         status = {
             "timestamp": stamp(t),
             "mode": fix.mode,

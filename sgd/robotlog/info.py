@@ -2,7 +2,8 @@
 
 Rates and gaps are computed on the sample times (the MCAP publish time: the device's own
 clock mapped to the host, see :mod:`sgd.robotlog.convert`); raw byte channels use the
-receive time. A *gap* is an interval between two consecutive messages of a stream longer than
+receive time and, like device events, are not judged for gaps (chunks come as the OS
+delivers them). A *gap* is an interval between two consecutive messages of a stream longer than
 ``gap_factor`` × the stream's median interval (default 2.5: one lost sample is not a gap,
 two in a row are) or, with ``gap_seconds``, longer than that many seconds.
 """
@@ -90,7 +91,8 @@ def _stream(topic: str, schema: str, times: list[int], size: int, *, factor: flo
         median = float(np.median(intervals))
         longest = float(intervals.max())
         limit = seconds if seconds is not None else factor * median
-        if limit > 0:
+        # Raw byte chunks and link events come when they come: no gaps to judge there.
+        if limit > 0 and schema and schema != "sgd.DeviceEvent":
             for i in np.nonzero(intervals > limit)[0]:
                 gaps.append(Gap(start=float(t[i] - t0), length=float(intervals[i])))
     return StreamInfo(

@@ -106,6 +106,11 @@ class Recorder:
         for record in self.converter.convert(msg, t_host):
             self.writer.write(record.topic, record.schema, record.data, log_time=t_host, publish_time=record.sample_time)
 
+    def finish(self, t_host: float) -> None:
+        """Write what the converter still holds (the last GPS epoch)."""
+        for record in self.converter.finish():
+            self.writer.write(record.topic, record.schema, record.data, log_time=t_host, publish_time=record.sample_time)
+
 
 # -- real ports --------------------------------------------------------------------------
 
@@ -244,6 +249,7 @@ def record_ports(
                     recorder.raw(*payload, t_host)  # type: ignore[misc]
                 else:
                     recorder.message(payload, t_host)  # type: ignore[arg-type]
+            recorder.finish(time.time())
             stats = {d.name: d.stats.as_dict() for d in drivers}
             writer.add_metadata("codec_stats", {k: json.dumps(v) for k, v in stats.items()})
     return RecordResult(
@@ -328,6 +334,7 @@ def record_simulation(
                     stop.wait(ahead)
             if progress is not None:
                 progress(sim.time, duration, "simulating")
+        recorder.finish(epoch + sim.time)
         stats = {d: c.stats.as_dict() for d, c in recorder.codecs.items()}
         writer.add_metadata("codec_stats", {k: json.dumps(v) for k, v in stats.items()})
         final = sim.truth()

@@ -25,12 +25,15 @@ without ptys).
 
 from __future__ import annotations
 
+import dataclasses
+import datetime as dt
 import logging
 import queue
 import threading
 import time
 from collections import deque
 from dataclasses import dataclass
+from typing import Literal
 
 from ..devices.cola import encode_scan
 from ..devices.emulators import (
@@ -136,6 +139,9 @@ class DeviceSimulator:
         TCP port of the lidar (0: any free port; the hardware uses 2112).
     duration
         Stop producing readings after this many simulated seconds (``None``: until stopped).
+    utc
+        ``"now"`` (default): the simulated receiver's UTC starts at the current time, as a real
+        GPS's would; ``"scenario"``: at the scenario's ``start_time``.
     """
 
     def __init__(
@@ -147,9 +153,16 @@ class DeviceSimulator:
         speed: float = 1.0,
         lidar_port: int = 0,
         duration: float | None = None,
+        utc: Literal["now", "scenario"] = "now",
     ) -> None:
         if not speed > 0:
             raise ParameterError(f"speed: must be > 0, got {speed}")
+        if utc not in ("now", "scenario"):
+            raise ParameterError(f"utc: must be 'now' or 'scenario', got {utc!r}")
+        scenario = scenario if scenario is not None else Scenario()
+        if utc == "now":
+            now = dt.datetime.now(dt.UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+            scenario = dataclasses.replace(scenario, start_time=now)
         self.sim = Simulator(scenario, world=world, autopilot=autopilot)
         self.speed = float(speed)
         self.duration = duration
