@@ -416,7 +416,9 @@ class ImuModel:
                 # Stone joints every ~12 cm: Poisson spikes within this sample.
                 if rng.random() < 1.0 - math.exp(-v / 0.12 * dt_s):
                     amp = rough * v * 4.0 * rng.exponential(1.0)
-                    acc += amp * np.array([rng.uniform(-1, 1) * 0.9, rng.uniform(-0.5, 0.5), rng.uniform(-1, 1)])
+                    # A knock mostly up and along the frame (the thesis measured it in x).
+                    sign = np.where(rng.random(3) < 0.5, -1.0, 1.0)
+                    acc += amp * sign * np.array([rng.uniform(0.5, 1.0), rng.uniform(0.0, 0.4), rng.uniform(0.5, 1.0)])
         acc = np.clip(acc, -4 * G, 4 * G)
         heading = (90.0 - math.degrees(truth.heading_enu) - self.DECLINATION + self.heading_offset) % 360.0
         heading = (heading + rng.normal(0, self.sd_yaw)) % 360.0
