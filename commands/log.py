@@ -57,13 +57,18 @@ def record(
     gps: Annotated[str | None, typer.Option("--gps", help="GPS serial port (NMEA).", metavar="DEV")] = None,
     gps_baud: Annotated[int, typer.Option("--gps-baud", help="GPS baud rate.", min=1)] = 9600,
     ubx_setup: Annotated[bool, typer.Option("--ubx-setup", help="Set the u-blox to 5 Hz with SBAS first.")] = False,
-    feather: Annotated[str | None, typer.Option("--feather", help="Feather M0 port (IMU, laser).", metavar="DEV")] = None,
+    feather: Annotated[
+        str | None, typer.Option("--feather", help="Feather M0 port (IMU, laser).", metavar="DEV")
+    ] = None,
     touch: Annotated[str | None, typer.Option("--touch", help="Touch strips port.", metavar="DEV")] = None,
-    motor: Annotated[str | None, typer.Option("--motor", help="Motor controller port (read only).", metavar="DEV")] = None,
+    motor: Annotated[
+        str | None, typer.Option("--motor", help="Motor controller port (read only).", metavar="DEV")
+    ] = None,
     lidar: Annotated[str | None, typer.Option("--lidar", help="TiM571 address.", metavar="HOST[:PORT]")] = None,
     sim: Annotated[bool, typer.Option("--sim", help="Record the simulator instead of devices.")] = False,
     scenario: Annotated[
-        Path | None, typer.Option("--scenario", help="Simulator scenario (YAML; default: the park loop).", metavar="FILE")
+        Path | None,
+        typer.Option("--scenario", help="Simulator scenario (YAML; default: the park loop).", metavar="FILE"),
     ] = None,
     seed: Annotated[int | None, typer.Option("--seed", help="Override the scenario's seed.")] = None,
     speed: Annotated[
@@ -178,7 +183,8 @@ def plot(
         list[str] | None, typer.Option("--kind", help="Panel: track, imu, odometry (repeatable; default all).")
     ] = None,
     map_path: Annotated[
-        Path | None, typer.Option("--map", help="OSM file drawn under the track (default: the log's area).", metavar="FILE")
+        Path | None,
+        typer.Option("--map", help="OSM file drawn under the track (default: the log's area).", metavar="FILE"),
     ] = None,
 ) -> None:
     """Draw a log: GPS track on the map, IMU accelerations, odometry path vs GPS."""
@@ -202,7 +208,9 @@ def plot(
 
 @app.command("import")
 def import_(
-    bag: Annotated[Path, typer.Argument(help="ROS 1 .bag file or ROS 2 bag directory.", metavar="BAG", show_default=False)],
+    bag: Annotated[
+        Path, typer.Argument(help="ROS 1 .bag file or ROS 2 bag directory.", metavar="BAG", show_default=False)
+    ],
     output: Annotated[Path, typer.Option("--output", "-o", help="The sgd log to write (.mcap).", metavar="PATH")],
     topic: Annotated[
         list[str] | None, typer.Option("--topic", "-t", help="Only this topic (repeatable).", metavar="TOPIC")
@@ -224,7 +232,9 @@ def replay(
     log: LogArgument,
     speed: Annotated[float, typer.Option("--speed", help="Playback speed (2 = twice as fast).", min=0.001)] = 1.0,
     loop: Annotated[bool, typer.Option("--loop", help="Start again at the end (until Ctrl-C).")] = False,
-    lidar_port: Annotated[int, typer.Option("--lidar-port", help="TCP port of the replayed lidar (0: any).", min=0)] = 0,
+    lidar_port: Annotated[
+        int, typer.Option("--lidar-port", help="TCP port of the replayed lidar (0: any).", min=0)
+    ] = 0,
 ) -> None:
     """Play a log's raw device bytes on pseudo-terminals and a TCP socket, in real time or faster.
 

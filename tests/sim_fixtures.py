@@ -53,7 +53,9 @@ def mini_osm(path: Path) -> Path:
     lines = ["<?xml version='1.0' encoding='UTF-8'?>", "<osm version='0.6' generator='hand'>"]
     lats = [ll(x, y)[0] for x, y, _ in nodes.values()]
     lons = [ll(x, y)[1] for x, y, _ in nodes.values()]
-    lines.append(f"  <bounds minlat='{min(lats) - 0.0005:.7f}' minlon='{min(lons) - 0.0008:.7f}' maxlat='{max(lats) + 0.0005:.7f}' maxlon='{max(lons) + 0.0008:.7f}'/>")
+    lines.append(
+        f"  <bounds minlat='{min(lats) - 0.0005:.7f}' minlon='{min(lons) - 0.0008:.7f}' maxlat='{max(lats) + 0.0005:.7f}' maxlon='{max(lons) + 0.0008:.7f}'/>"
+    )
     for nid, (x, y, tags) in nodes.items():
         lat, lon = ll(x, y)
         body = "".join(f"<tag k='{k}' v='{v}'/>" for k, v in tags.items())

@@ -65,7 +65,19 @@ def test_record_sim_every_stream_at_its_rate_without_gaps(sim_log: Path, run_sgd
     assert streams["/sim/truth"]["count"] == 601
     assert info["metadata"]["sgd"]["source"] == "sim"
     text = run_sgd("log", "info", str(sim_log)).text
-    assert text.splitlines()[1].split() == ["topic", "schema", "count", "rate", "Hz", "duration", "s", "max", "gap", "s", "gaps"]
+    assert text.splitlines()[1].split() == [
+        "topic",
+        "schema",
+        "count",
+        "rate",
+        "Hz",
+        "duration",
+        "s",
+        "max",
+        "gap",
+        "s",
+        "gaps",
+    ]
     assert "/imu                 sgd.Imu                   6000   100.00     59.990     0.010     0" in text
 
 
@@ -125,7 +137,9 @@ def test_truncation_at_every_kind_of_cut(tmp_path: Path) -> None:
     path = tmp_path / "a.mcap"
     with LogWriter(path) as writer:
         for i in range(300):
-            writer.write("/touch", "sgd.Touch", {"right": i, "left": 0}, log_time=1e9 + i / 20, publish_time=1e9 + i / 20)
+            writer.write(
+                "/touch", "sgd.Touch", {"right": i, "left": 0}, log_time=1e9 + i / 20, publish_time=1e9 + i / 20
+            )
             if i % 50 == 49:
                 writer.flush()
     data = path.read_bytes()
@@ -178,7 +192,10 @@ def test_import_the_robot_localization_bag(tmp_path: Path, run_sgd) -> None:
     streams = {s["topic"]: s for s in info["streams"]}
     assert streams["/imu/data"]["rate_hz"] == pytest.approx(50.0, abs=0.1)
     assert streams["/jackal_velocity_controller/odom"]["rate_hz"] == pytest.approx(50.0, abs=0.1)
-    assert streams["/imu/data"]["schema"] == "sgd.Imu" and streams["/jackal_velocity_controller/odom"]["schema"] == "sgd.Odometry"
+    assert (
+        streams["/imu/data"]["schema"] == "sgd.Imu"
+        and streams["/jackal_velocity_controller/odom"]["schema"] == "sgd.Odometry"
+    )
     assert info["duration"] == pytest.approx(61.2, abs=0.05)
     again = run_sgd("log", "import", str(DATA / "rosbag" / "test2.bag"), "-o", str(out))
     assert (again.returncode, again.stderr) == (1, f"sgd: error: {out}: already exists (use --force to overwrite)\n")
@@ -199,7 +216,9 @@ def test_export_formats(sim_log: Path, run_sgd) -> None:
         "sgd: error: --topic /imu: sgd.Imu has no positions; GeoJSON/GPX need a GPS or truth stream\n",
     )
     missing = run_sgd("log", "export", str(sim_log), "-t", "/nope")
-    assert missing.returncode == 1 and missing.stderr.startswith("sgd: error: --topic /nope: not in the log (topics: /gps/fix,")
+    assert missing.returncode == 1 and missing.stderr.startswith(
+        "sgd: error: --topic /nope: not in the log (topics: /gps/fix,"
+    )
 
 
 def test_plot_png_and_svg(sim_log: Path, tmp_path: Path, run_sgd) -> None:
@@ -260,7 +279,10 @@ def test_cli_errors_are_one_line(tmp_path: Path, run_sgd) -> None:
     )
     (tmp_path / "not.mcap").write_text("hello\n")
     bad = run_sgd("log", "info", str(tmp_path / "not.mcap"))
-    assert (bad.returncode, bad.stderr) == (1, f"sgd: error: {tmp_path / 'not.mcap'}: not an MCAP file (sgd logs are MCAP)\n")
+    assert (bad.returncode, bad.stderr) == (
+        1,
+        f"sgd: error: {tmp_path / 'not.mcap'}: not an MCAP file (sgd logs are MCAP)\n",
+    )
     missing = run_sgd("log", "info", str(tmp_path / "none.mcap"))
     assert (missing.returncode, missing.stderr) == (1, f"sgd: error: {tmp_path / 'none.mcap'}: no such log file\n")
     lidar = run_sgd("log", "record", "--lidar", "host:99999", "-o", str(tmp_path / "y.mcap"))

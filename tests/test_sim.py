@@ -283,7 +283,9 @@ def test_gnss_multipath_next_to_bt21(park_world: World) -> None:
     def errors(lat: float, lon: float, multipath: bool) -> float:
         out = []
         for seed in range(3):
-            s = Scenario(seed=seed, autopilot=None, start=Position(lat=lat, lon=lon), gnss=GnssConfig(multipath=multipath))
+            s = Scenario(
+                seed=seed, autopilot=None, start=Position(lat=lat, lon=lon), gnss=GnssConfig(multipath=multipath)
+            )
             sim = Simulator(dataclasses.replace(s, lidar=LidarConfig(enabled=False)), world=park_world)
             fixes = [r for r in sim.advance(60.0) if isinstance(r.message, GpsFix) and r.message.mode >= 2]
             out += [math.hypot(r.detail.error_east, r.detail.error_north) for r in fixes if r.detail]
@@ -299,7 +301,12 @@ def test_lidar_sees_a_50mm_bollard_a_car_and_a_crossing_pedestrian(mini_world: W
         obstacles=(
             Obstacle(type="bollard", at=Position(forward=4.0, left=0.0), diameter=0.05),
             Obstacle(type="car", at=Position(forward=8.0, left=3.0), heading=0.0),
-            Obstacle(type="pedestrian", path=(Position(forward=6, left=-5), Position(forward=6, left=5)), speed=2.0, from_=1.0),
+            Obstacle(
+                type="pedestrian",
+                path=(Position(forward=6, left=-5), Position(forward=6, left=5)),
+                speed=2.0,
+                from_=1.0,
+            ),
         )
     )
     sim = Simulator(scenario, world=mini_world)
@@ -324,7 +331,9 @@ def test_lidar_sees_a_50mm_bollard_a_car_and_a_crossing_pedestrian(mini_world: W
 
 def test_user_lets_go_and_falls_behind(mini_world: World) -> None:
     scenario = still(
-        user=UserConfig(events=(UserEvent(at=1.0, action="release", hand="left"), UserEvent(at=2.0, action="speed", value=0.3)))
+        user=UserConfig(
+            events=(UserEvent(at=1.0, action="release", hand="left"), UserEvent(at=2.0, action="speed", value=0.3))
+        )
     )
     sim = Simulator(scenario, world=mini_world)
     touches, ranges = [], []

@@ -184,7 +184,14 @@ class RecordConverter:
             }
             return [Record("/imu", "sgd.Imu", data, t)]
         if isinstance(msg, ImuTemperature):
-            return [Record("/imu/temperature", "sgd.Temperature", {"timestamp": stamp(t_host), "temperature_c": msg.temp_c}, t_host)]
+            return [
+                Record(
+                    "/imu/temperature",
+                    "sgd.Temperature",
+                    {"timestamp": stamp(t_host), "temperature_c": msg.temp_c},
+                    t_host,
+                )
+            ]
         if isinstance(msg, LaserRange):
             data = {
                 "timestamp": stamp(t_host),
@@ -299,7 +306,10 @@ class RecordConverter:
         data = {
             "timestamp": stamp(t),
             "frame_id": "lidar",
-            "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
+            "pose": {
+                "position": {"x": 0.0, "y": 0.0, "z": 0.0},
+                "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+            },
             "start_angle": start,
             "end_angle": start + step * (len(ranges) - 1),
             "ranges": ranges,

@@ -85,11 +85,15 @@ def _csv(messages: Iterator[LogMessage]) -> bytes:
     return buffer.getvalue().encode("utf-8")
 
 
-def _points(messages: Iterator[LogMessage], topic: str) -> list[tuple[float, float, float | None, float, dict[str, Any]]]:
+def _points(
+    messages: Iterator[LogMessage], topic: str
+) -> list[tuple[float, float, float | None, float, dict[str, Any]]]:
     out = []
     for msg in messages:
         if msg.schema not in _POSITION_SCHEMAS:
-            raise ParameterError(f"--topic {topic}: {msg.schema or 'raw bytes'} has no positions; GeoJSON/GPX need a GPS or truth stream")
+            raise ParameterError(
+                f"--topic {topic}: {msg.schema or 'raw bytes'} has no positions; GeoJSON/GPX need a GPS or truth stream"
+            )
         d = msg.data
         lat = d.get("latitude", d.get("lat"))
         lon = d.get("longitude", d.get("lon"))
@@ -107,7 +111,12 @@ def _geojson(points: list[tuple[float, float, float | None, float, dict[str, Any
             {
                 "type": "Feature",
                 "geometry": {"type": "LineString", "coordinates": [[p[1], p[0]] for p in points]},
-                "properties": {"topic": topic, "count": len(points), "start": _iso(points[0][3]), "end": _iso(points[-1][3])},
+                "properties": {
+                    "topic": topic,
+                    "count": len(points),
+                    "start": _iso(points[0][3]),
+                    "end": _iso(points[-1][3]),
+                },
             }
         )
     for lat, lon, _alt, t, props in points:

@@ -79,7 +79,9 @@ class LogInfo:
         return out
 
 
-def _stream(topic: str, schema: str, times: list[int], size: int, *, factor: float, seconds: float | None, t0: float) -> StreamInfo:
+def _stream(
+    topic: str, schema: str, times: list[int], size: int, *, factor: float, seconds: float | None, t0: float
+) -> StreamInfo:
     t = np.sort(np.asarray(times, dtype=np.int64)) / 1e9
     n = len(t)
     rate = median = longest = None
@@ -172,7 +174,9 @@ def format_info(info: LogInfo) -> str:
         + ("" if info.indexed or info.truncated else ", no index"),
     ]
     width = max([20, *(len(s.topic) for s in info.streams)])
-    header = f"{'topic':<{width}} {'schema':<22} {'count':>7} {'rate Hz':>8} {'duration s':>10} {'max gap s':>9} {'gaps':>5}"
+    header = (
+        f"{'topic':<{width}} {'schema':<22} {'count':>7} {'rate Hz':>8} {'duration s':>10} {'max gap s':>9} {'gaps':>5}"
+    )
     lines.append(header)
     for s in info.streams:
         rate = f"{s.rate_hz:.2f}" if s.rate_hz is not None else "-"

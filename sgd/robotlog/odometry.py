@@ -45,13 +45,13 @@ def wheel_track_from_log(path: str | os.PathLike[str], *, topic: str = "/motor")
     reports: list[tuple[float, float, float]] = []
     commands: list[tuple[float, int, int]] = []
     for msg in reader.messages({topic, "/motor/command"}, raw=False):
-        t = msg.publish_time / 1e9
+        when = msg.publish_time / 1e9
         if msg.topic == topic:
             r, lft = msg.data.get("right"), msg.data.get("left")
             if r is not None and lft is not None:
-                reports.append((t, float(r), float(lft)))
+                reports.append((when, float(r), float(lft)))
         else:
-            commands.append((t, int(msg.data["right"]), int(msg.data["left"])))
+            commands.append((when, int(msg.data["right"]), int(msg.data["left"])))
     reports.sort()
     commands.sort()
     t = np.array([r[0] for r in reports])

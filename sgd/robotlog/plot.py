@@ -72,7 +72,9 @@ def _draw_map(ax, frame: LocalFrame, osm_path: str | None, extent: tuple[float, 
             ax.plot(x, y, color="0.5", linewidth=0.5, linestyle=":", zorder=2)
 
 
-def _area_for(metadata: dict[str, dict[str, str]], lat: np.ndarray, lon: np.ndarray, map_path: str | None) -> str | None:
+def _area_for(
+    metadata: dict[str, dict[str, str]], lat: np.ndarray, lon: np.ndarray, map_path: str | None
+) -> str | None:
     if map_path is not None:
         return map_path
     scenario = metadata.get("sgd", {}).get("scenario")
@@ -147,7 +149,11 @@ def plot_log(
         if panel == "track":
             assert frame is not None
             gx, gy = frame.to_xy(lat, lon) if len(lat) else (np.zeros(0), np.zeros(0))
-            tx, ty = (frame.to_xy([d["lat"] for _, d in truth], [d["lon"] for _, d in truth]) if truth else (np.zeros(0), np.zeros(0)))
+            tx, ty = (
+                frame.to_xy([d["lat"] for _, d in truth], [d["lon"] for _, d in truth])
+                if truth
+                else (np.zeros(0), np.zeros(0))
+            )
             xs, ys = np.concatenate([gx, tx]), np.concatenate([gy, ty])
             pad = 15.0
             extent = (xs.min() - pad, xs.max() + pad, ys.min() - pad, ys.max() + pad)
@@ -168,7 +174,9 @@ def plot_log(
             t0 = data[0][0]
             t = np.array([s - t0 for s, _ in data])
             for axis, colour in zip("xyz", ("tab:red", "tab:green", "tab:blue"), strict=True):
-                ax.plot(t, [d["linear_acceleration"][axis] for _, d in data], linewidth=0.5, color=colour, label=f"a{axis}")
+                ax.plot(
+                    t, [d["linear_acceleration"][axis] for _, d in data], linewidth=0.5, color=colour, label=f"a{axis}"
+                )
             ax.set_xlabel("time (s)")
             ax.set_ylabel("acceleration (m/s²)")
             ax.set_title(f"IMU accelerations ({imu_topic})")
@@ -196,7 +204,13 @@ def plot_log(
             if truth and frame is not None:
                 tx, ty = frame.to_xy([d["lat"] for _, d in truth], [d["lon"] for _, d in truth])
                 ax.plot(tx - tx[0], ty - ty[0], color="black", linewidth=1.2, label="ground truth")
-            ax.plot(ox - (ox[0] if len(ox) else 0), oy - (oy[0] if len(oy) else 0), color="tab:blue", linewidth=1.2, label=label)
+            ax.plot(
+                ox - (ox[0] if len(ox) else 0),
+                oy - (oy[0] if len(oy) else 0),
+                color="tab:blue",
+                linewidth=1.2,
+                label=label,
+            )
             ax.set_aspect("equal")
             ax.set_xlabel("x (m)")
             ax.set_ylabel("y (m)")

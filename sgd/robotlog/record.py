@@ -39,8 +39,8 @@ from .mcapio import LogWriter
 __all__ = [
     "DEVICES",
     "PortSpec",
-    "Recorder",
     "RecordResult",
+    "Recorder",
     "parse_lidar_address",
     "record_ports",
     "record_simulation",
@@ -104,12 +104,16 @@ class Recorder:
 
     def message(self, msg: Message, t_host: float) -> None:
         for record in self.converter.convert(msg, t_host):
-            self.writer.write(record.topic, record.schema, record.data, log_time=t_host, publish_time=record.sample_time)
+            self.writer.write(
+                record.topic, record.schema, record.data, log_time=t_host, publish_time=record.sample_time
+            )
 
     def finish(self, t_host: float) -> None:
         """Write what the converter still holds (the last GPS epoch)."""
         for record in self.converter.finish():
-            self.writer.write(record.topic, record.schema, record.data, log_time=t_host, publish_time=record.sample_time)
+            self.writer.write(
+                record.topic, record.schema, record.data, log_time=t_host, publish_time=record.sample_time
+            )
 
 
 # -- real ports --------------------------------------------------------------------------
@@ -179,29 +183,38 @@ def record_ports(
         raise ParameterError("record: give at least one device (--gps, --feather, --touch, --motor, --lidar) or --sim")
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise ParameterError(f"--duration: must be a positive number of seconds, got {duration}")
-    inbox: queue.Queue[tuple[str, object, float]] = queue.Queue()
+    # Drivers call back on their own threads; one queue hands everything to this thread.
+    # Items: (device, raw bytes, None, t_host) or (None, None, message, t_host).
+    inbox: queue.Queue[tuple[str | None, bytes | None, Message | None, float]] = queue.Queue()
 
     def on_raw(device: str, data: bytes, t_host: float) -> None:
-        inbox.put(("raw", (device, data), t_host))
+        inbox.put((device, data, None, t_host))
 
     def sink(msg: Message) -> None:
-        inbox.put(("msg", msg, getattr(msg, "t_host", None) or time.time()))
+        inbox.put((None, None, msg, getattr(msg, "t_host", None) or time.time()))
 
     drivers: list[Driver] = []
     if ports.gps:
-        drivers.append(GpsDriver(ports.gps, sink=sink, on_raw=on_raw, baudrate=ports.gps_baud, ubx_setup=ports.ubx_setup))
+        drivers.append(
+            GpsDriver(ports.gps, sink=sink, on_raw=on_raw, baudrate=ports.gps_baud, ubx_setup=ports.ubx_setup)
+        )
     if ports.feather:
         drivers.append(FeatherDriver(ports.feather, sink=sink, on_raw=on_raw))
     if ports.touch:
         drivers.append(TouchDriver(ports.touch, sink=sink, on_raw=on_raw))
     if ports.motor:
-        drivers.append(_PassiveSerialDriver(ports.motor, MotorCodec(), baudrate=115200, name="motor", sink=sink, on_raw=on_raw))
+        drivers.append(
+            _PassiveSerialDriver(ports.motor, MotorCodec(), baudrate=115200, name="motor", sink=sink, on_raw=on_raw)
+        )
     if ports.lidar:
         drivers.append(LidarDriver(ports.lidar[0], ports.lidar[1], sink=sink, on_raw=on_raw))
     meta = {
         "source": "devices",
         "devices": json.dumps(
-            {d: (f"{ports.lidar[0]}:{ports.lidar[1]}" if d == "lidar" and ports.lidar else getattr(ports, d)) for d in devices}
+            {
+                d: (f"{ports.lidar[0]}:{ports.lidar[1]}" if d == "lidar" and ports.lidar else getattr(ports, d))
+                for d in devices
+            }
         ),
     }
     events: list[str] = []
@@ -219,21 +232,19 @@ def record_ports(
                 if duration is not None and elapsed >= duration:
                     break
                 try:
-                    kind, payload, t_host = inbox.get(timeout=0.1)
+                    device, data, msg, t_host = inbox.get(timeout=0.1)
                 except queue.Empty:
                     writer.flush()  # quiet devices: still keep the file current
                     continue
-                if kind == "raw":
-                    device, data = payload  # type: ignore[misc]
+                if device is not None and data is not None:
                     recorder.raw(device, data, t_host)
                     first = t_host if first is None else first
                     last = t_host
-                else:
-                    msg = payload
+                elif msg is not None:
                     if isinstance(msg, DeviceEvent):
                         events.append(f"{msg.device}: {msg.event} {msg.detail}".strip())
                         log.info("%s: %s %s", msg.device, msg.event, msg.detail)
-                    recorder.message(msg, t_host)  # type: ignore[arg-type]
+                    recorder.message(msg, t_host)
                 if progress is not None:
                     progress(elapsed, duration, "recording")
         finally:
@@ -242,13 +253,13 @@ def record_ports(
             # What the drivers delivered while stopping still belongs to the log.
             while True:
                 try:
-                    kind, payload, t_host = inbox.get_nowait()
+                    device, data, msg, t_host = inbox.get_nowait()
                 except queue.Empty:
                     break
-                if kind == "raw":
-                    recorder.raw(*payload, t_host)  # type: ignore[misc]
-                else:
-                    recorder.message(payload, t_host)  # type: ignore[arg-type]
+                if device is not None and data is not None:
+                    recorder.raw(device, data, t_host)
+                elif msg is not None:
+                    recorder.message(msg, t_host)
             recorder.finish(time.time())
             stats = {d.name: d.stats.as_dict() for d in drivers}
             writer.add_metadata("codec_stats", {k: json.dumps(v) for k, v in stats.items()})

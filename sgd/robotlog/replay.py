@@ -61,7 +61,9 @@ class LogReplay:
         TCP port for the lidar (0: any free port).
     """
 
-    def __init__(self, path: str | os.PathLike[str], *, speed: float = 1.0, loop: bool = False, lidar_port: int = 0) -> None:
+    def __init__(
+        self, path: str | os.PathLike[str], *, speed: float = 1.0, loop: bool = False, lidar_port: int = 0
+    ) -> None:
         if not speed > 0:
             raise ParameterError(f"--speed: must be > 0, got {speed}")
         self.path = Path(path)
@@ -84,8 +86,12 @@ class LogReplay:
 
     @property
     def ports(self) -> ReplayPorts:
+        path = {d: (self._ptys[d].path if d in self._ptys else None) for d in _SERIAL}
         return ReplayPorts(
-            *(self._ptys[d].path if d in self._ptys else None for d in _SERIAL),
+            gps=path["gps"],
+            feather=path["feather"],
+            touch=path["touch"],
+            motor=path["motor"],
             lidar=self.lidar.address if self.lidar is not None else None,
         )
 

@@ -76,7 +76,7 @@ def _convert(kind: str, msg: Any, t: float) -> list[tuple[str, str, dict[str, An
     head = {"timestamp": stamp(t)}
     if kind == "imu":
         q = msg.orientation
-        has_orientation = not (msg.orientation_covariance[0] == -1.0)
+        has_orientation = msg.orientation_covariance[0] != -1.0
         return [
             (
                 "",
@@ -156,7 +156,10 @@ def _convert(kind: str, msg: Any, t: float) -> list[tuple[str, str, dict[str, An
                 {
                     **head,
                     "frame_id": msg.header.frame_id,
-                    "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
+                    "pose": {
+                        "position": {"x": 0.0, "y": 0.0, "z": 0.0},
+                        "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                    },
                     "start_angle": float(msg.angle_min),
                     "end_angle": float(msg.angle_min + msg.angle_increment * (len(msg.ranges) - 1)),
                     "ranges": [float(r) if math.isfinite(r) else 0.0 for r in msg.ranges],
@@ -206,7 +209,9 @@ def import_bag(
         if topics:
             missing = [t for t in topics if t not in known]
             if missing:
-                raise ParameterError(f"--topic: {', '.join(missing)} not in the bag (it has {', '.join(sorted(known))})")
+                raise ParameterError(
+                    f"--topic: {', '.join(missing)} not in the bag (it has {', '.join(sorted(known))})"
+                )
         skipped = {t: m for t, m in known.items() if m not in _TYPES}
         wanted = [c for c in reader.connections if c.msgtype in _TYPES and (not topics or c.topic in topics)]
         if not wanted:
@@ -225,7 +230,9 @@ def import_bag(
                 try:
                     msg = reader.deserialize(raw, connection.msgtype)
                 except Exception as exc:
-                    raise InputError(f"{path}: cannot decode a {connection.msgtype} on {connection.topic}: {exc}") from None
+                    raise InputError(
+                        f"{path}: cannot decode a {connection.msgtype} on {connection.topic}: {exc}"
+                    ) from None
                 log_time = timestamp / 1e9
                 sample = _t(msg.header.stamp) if hasattr(msg, "header") else log_time
                 if sample <= 0:

@@ -20,7 +20,10 @@ __all__ = ["SCHEMAS", "schema_bytes", "schema_names"]
 _TIME = {
     "type": "object",
     "title": "time",
-    "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}},
+    "properties": {
+        "sec": {"type": "integer", "minimum": 0},
+        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
+    },
 }
 _VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
 _QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
@@ -175,7 +178,11 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     "sgd.WheelCommand": _object(
         "sgd.WheelCommand",
         "A wheel command sent to the motor controller, controller units",
-        {"timestamp": (_TIME, "Send time"), "right": ({"type": "integer"}, "Right"), "left": ({"type": "integer"}, "Left")},
+        {
+            "timestamp": (_TIME, "Send time"),
+            "right": ({"type": "integer"}, "Right"),
+            "left": ({"type": "integer"}, "Left"),
+        },
     ),
     "sgd.Odometry": _object(
         "sgd.Odometry",

@@ -322,7 +322,7 @@ def _parse_time(text: str, where: str) -> dt.datetime:
     except ValueError:
         raise ScenarioError(f"{where}: {text!r} is not an ISO 8601 time (2021-06-15T10:00:00Z)") from None
     if value.tzinfo is None:
-        value = value.replace(tzinfo=dt.timezone.utc)
+        value = value.replace(tzinfo=dt.UTC)
     return value
 
 

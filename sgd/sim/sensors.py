@@ -186,11 +186,17 @@ class GnssModel:
         los = np.column_stack([np.cos(e) * np.sin(a), np.cos(e) * np.cos(a), np.sin(e)])
         return np.column_stack([-los, np.ones(len(az))])
 
-    def _dops(self, az: NDArray[np.float64], el: NDArray[np.float64]) -> tuple[float | None, float | None, float | None]:
+    def _dops(
+        self, az: NDArray[np.float64], el: NDArray[np.float64]
+    ) -> tuple[float | None, float | None, float | None]:
         if len(az) < 4:
             return None, None, None
         q = np.linalg.inv(self._matrix(az, el).T @ self._matrix(az, el))
-        return float(math.sqrt(q[0, 0] + q[1, 1] + q[2, 2])), float(math.sqrt(q[0, 0] + q[1, 1])), float(math.sqrt(q[2, 2]))
+        return (
+            float(math.sqrt(q[0, 0] + q[1, 1] + q[2, 2])),
+            float(math.sqrt(q[0, 0] + q[1, 1])),
+            float(math.sqrt(q[2, 2])),
+        )
 
     def _solve(
         self,
@@ -210,7 +216,7 @@ class GnssModel:
             solution, *_ = np.linalg.lstsq(g * root[:, None], ranges[keep] * root, rcond=None)
             residual = np.abs(ranges[keep] - g @ solution)
             if keep.sum() <= 5 or residual.max() <= 4.0 * sigma:
-                return sel[keep], solution[:3]
+                return sel[keep], np.asarray(solution[:3], dtype=np.float64)
             keep[np.nonzero(keep)[0][int(np.argmax(residual))]] = False
 
     def _near_facades(self, x: float, y: float) -> NDArray[np.int64]:
@@ -335,7 +341,7 @@ class GnssModel:
             track_deg=track,
             status=quality if fix_ok else 0,
             hdop=None if hdop is None else round(hdop, 2),
-            satellites_used=int(len(used_idx)),
+            satellites_used=len(used_idx),
         )
         detail = GnssDetail(
             talker=self.talker,
@@ -407,18 +413,19 @@ class ImuModel:
         ax += G * pitch_t
         ay -= G * roll_t
         acc = np.array([ax, ay, az]) + self.accel_bias + self.sd_acc * rng.standard_normal(3)
-        gyr = np.array([0.0, 0.0, w]) + self.gyro_bias + np.array([0.3, 0.3, 1.0]) * self.sd_rate * rng.standard_normal(3)
+        gyr = (
+            np.array([0.0, 0.0, w]) + self.gyro_bias + np.array([0.3, 0.3, 1.0]) * self.sd_rate * rng.standard_normal(3)
+        )
         rough = surface_roughness(truth.surface) * cfg.vibration
         if rough > 0 and v > 0.05:
             acc += rough * v * np.array([0.6, 0.5, 1.0]) * rng.standard_normal(3)
             gyr += 0.02 * rough * v * rng.standard_normal(3)
-            if rough >= 2.5:
-                # Stone joints every ~12 cm: Poisson spikes within this sample.
-                if rng.random() < 1.0 - math.exp(-v / 0.12 * dt_s):
-                    amp = rough * v * 4.0 * rng.exponential(1.0)
-                    # A knock mostly up and along the frame (the thesis measured it in x).
-                    sign = np.where(rng.random(3) < 0.5, -1.0, 1.0)
-                    acc += amp * sign * np.array([rng.uniform(0.5, 1.0), rng.uniform(0.0, 0.4), rng.uniform(0.5, 1.0)])
+            # Stone joints every ~12 cm: Poisson spikes within this sample.
+            if rough >= 2.5 and rng.random() < 1.0 - math.exp(-v / 0.12 * dt_s):
+                amp = rough * v * 4.0 * rng.exponential(1.0)
+                # A knock mostly up and along the frame (the thesis measured it in x).
+                sign = np.where(rng.random(3) < 0.5, -1.0, 1.0)
+                acc += amp * sign * np.array([rng.uniform(0.5, 1.0), rng.uniform(0.0, 0.4), rng.uniform(0.5, 1.0)])
         acc = np.clip(acc, -4 * G, 4 * G)
         heading = (90.0 - math.degrees(truth.heading_enu) - self.DECLINATION + self.heading_offset) % 360.0
         heading = (heading + rng.normal(0, self.sd_yaw)) % 360.0
@@ -460,7 +467,12 @@ class LaserModel:
         amb = round(float(abs(rng.normal(0.25, 0.05))), 2)
         if distance is None or distance > self.config.max_range:
             # Nobody within range: signal fail, a meaningless range, almost no return signal.
-            return LaserRange(range_mm=float(round(rng.uniform(3000, 4000))), status=2, peak=round(float(abs(rng.normal(0.1, 0.05))), 2), amb=amb)
+            return LaserRange(
+                range_mm=float(round(rng.uniform(3000, 4000))),
+                status=2,
+                peak=round(float(abs(rng.normal(0.1, 0.05))), 2),
+                amb=amb,
+            )
         measured = max(distance + rng.normal(0, self.config.noise), 0.0)
         # Return signal falls with the square of the distance (3.1 Mcps at 0.41 m, the SPEC example).
         peak = 3.1 * (0.41 / max(distance, 0.05)) ** 2 * float(rng.uniform(0.9, 1.1))
@@ -481,7 +493,7 @@ class TouchModel:
         # The strip charges in a few readings, not at once.
         self.level += 0.6 * (target - self.level)
         raw = np.maximum(self.level + cfg.noise * self.rng.standard_normal(2), 0)
-        return TouchReading(time_ms=time_ms, right=int(round(raw[0])), left=int(round(raw[1])))
+        return TouchReading(time_ms=time_ms, right=round(raw[0]), left=round(raw[1]))
 
 
 # -- lidar -----------------------------------------------------------------------------------

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import datetime as dt
 import heapq
+import itertools
 import logging
 import math
 from collections.abc import Iterator
@@ -204,7 +205,12 @@ class _Scripted:
             return np.zeros((0, 4)), np.array([[x, y, self.radius]])
         length, width = self.size
         c, s = math.cos(yaw), math.sin(yaw)
-        corners = [(length / 2, width / 2), (-length / 2, width / 2), (-length / 2, -width / 2), (length / 2, -width / 2)]
+        corners = [
+            (length / 2, width / 2),
+            (-length / 2, width / 2),
+            (-length / 2, -width / 2),
+            (length / 2, -width / 2),
+        ]
         pts = [(x + u * c - v * s, y + u * s + v * c) for u, v in corners]
         segs = np.array([(*pts[i], *pts[(i + 1) % 4]) for i in range(4)])
         return segs, np.zeros((0, 3))
@@ -324,7 +330,9 @@ class Simulator:
         seeds = np.random.SeedSequence(scenario.seed).spawn(8)
         self._rng = {
             name: np.random.default_rng(s)
-            for name, s in zip(("gnss", "imu", "laser", "touch", "lidar", "motor", "feather", "misc"), seeds, strict=True)
+            for name, s in zip(
+                ("gnss", "imu", "laser", "touch", "lidar", "motor", "feather", "misc"), seeds, strict=True
+            )
         }
         resolver = _Resolver(self.world)
         route = self._route(resolver)
@@ -384,7 +392,17 @@ class Simulator:
         if self.autopilot is not None:
             streams["autopilot"] = 10.0
         # Small fixed phase offsets: devices do not all report at the same instant.
-        offsets = {"gps": 0, "imu": 1, "imu_temp": 7, "laser": 3, "touch": 5, "motor": 2, "truth": 0, "lidar": 4, "autopilot": 0}
+        offsets = {
+            "gps": 0,
+            "imu": 1,
+            "imu_temp": 7,
+            "laser": 3,
+            "touch": 5,
+            "motor": 2,
+            "truth": 0,
+            "lidar": 4,
+            "autopilot": 0,
+        }
         for order, (name, rate) in enumerate(streams.items()):
             self._periods[name] = round(1e9 / rate)
             self._counts[name] = 0
@@ -400,7 +418,7 @@ class Simulator:
         if self.scenario.autopilot is not None and self.scenario.autopilot.loop and len(nodes) > 1:
             nodes.append(nodes[0])
         sequence: list[int] = [nodes[0]]
-        for a, b in zip(nodes, nodes[1:], strict=False):
+        for a, b in itertools.pairwise(nodes):
             sequence += w.route(a, b)[1:]
         pts = np.array([w.node_xy[n] for n in sequence], dtype=float)
         if len(pts) < 2:
@@ -507,7 +525,7 @@ class Simulator:
     # -- device outputs ----------------------------------------------------------------------
 
     def _ms(self, device: str) -> int:
-        return _BOOT_MS[device] + int(round(self.time * 1000))
+        return _BOOT_MS[device] + round(self.time * 1000)
 
     def _emit(self, name: str) -> list[Reading]:
         t = self.time
@@ -556,7 +574,7 @@ class Simulator:
             def wheel(m: float) -> int:
                 # The controller reports the speed's magnitude, 0…1000 (the direction is the host's
                 # command); standing still reads exactly 0 (the thesis: no noise at rest).
-                return 0 if abs(m) < 0.5 else min(int(round(abs(m) + rng.normal(0, noise))), 1000)
+                return 0 if abs(m) < 0.5 else min(round(abs(m) + rng.normal(0, noise)), 1000)
 
             report = MotorReport(
                 time_ms=self._ms("motor"),
@@ -576,7 +594,7 @@ class Simulator:
             segs, discs = self._dynamic(t)
             ranges = self.lidar.true_ranges(px, py, self.yaw, segs, discs)
             self._clearance = float(np.min(ranges)) if len(ranges) else math.inf
-            scan = self.lidar.scan(ranges, _BOOT_MS["lidar"] * 1000 + int(round(t * 1e6)))
+            scan = self.lidar.scan(ranges, _BOOT_MS["lidar"] * 1000 + round(t * 1e6))
             return [Reading("lidar", t, replace(scan, t_host=th))]
         if name == "truth":
             return [Reading("truth", t, self.truth())]

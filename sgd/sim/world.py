@@ -18,6 +18,7 @@ index arrays away, so a lidar scan only tests the geometry within its range.
 from __future__ import annotations
 
 import heapq
+import itertools
 import logging
 import math
 from collections.abc import Iterable
@@ -95,10 +96,7 @@ class GridIndex:
         x0, x1 = math.floor((x - radius) / c), math.floor((x + radius) / c)
         y0, y1 = math.floor((y - radius) / c), math.floor((y + radius) / c)
         parts = [
-            self._cells[(cx, cy)]
-            for cx in range(x0, x1 + 1)
-            for cy in range(y0, y1 + 1)
-            if (cx, cy) in self._cells
+            self._cells[(cx, cy)] for cx in range(x0, x1 + 1) for cy in range(y0, y1 + 1) if (cx, cy) in self._cells
         ]
         if not parts:
             return np.empty(0, dtype=np.int64)
@@ -236,8 +234,8 @@ class World:
                     continue
                 cx, cy = float(np.mean([p[0] for p in pts])), float(np.mean([p[1] for p in pts]))
             else:
-                cx, cy = self.frame.to_xy(element.lat, element.lon)
-                cx, cy = float(cx), float(cy)
+                ex, ey = self.frame.to_xy(element.lat, element.lon)
+                cx, cy = float(ex), float(ey)
             px, py, _ = self.nearest_path_point(cx, cy)
             return px, py
         raise NotFoundError(f"address {address!r}: no building or node of the area has it")
@@ -383,7 +381,7 @@ def world_from_osm(
 
     def add_line(refs: Iterable[int], height: float, building: bool, way_id: int) -> None:
         pts = [node_xy[r] for r in refs if r in node_xy]
-        for (x1, y1), (x2, y2) in zip(pts, pts[1:], strict=False):
+        for (x1, y1), (x2, y2) in itertools.pairwise(pts):
             if x1 != x2 or y1 != y2:
                 seg.append((x1, y1, x2, y2))
                 seg_height.append(height)
@@ -419,12 +417,12 @@ def world_from_osm(
         highway = tags.get("highway")
         if highway is not None and tags.get("area") != "yes":
             refs = [r for r in way.nodes if r in node_xy]
-            for a, b in zip(refs, refs[1:], strict=False):
-                (x1, y1), (x2, y2) = node_xy[a], node_xy[b]
+            for first, second in itertools.pairwise(refs):
+                (x1, y1), (x2, y2) = node_xy[first], node_xy[second]
                 if x1 != x2 or y1 != y2:
                     path_seg.append((x1, y1, x2, y2))
                     path_way.append(way.id)
-                    path_nodes.append((a, b))
+                    path_nodes.append((first, second))
 
     discs: list[tuple[float, float, float]] = []
     disc_height: list[float] = []
