@@ -365,3 +365,18 @@ def test_battery_drains_more_uphill(mini_world: World) -> None:
     up = used(90.0, -35)  # eastwards on way 12 (n1 → n2) is uphill
     down = used(270.0, -2)
     assert up > down > 0
+
+
+def test_the_example_scenario_runs() -> None:
+    scenario = load_scenario(Path(__file__).resolve().parents[1] / "examples" / "scenario.yaml")
+    assert scenario.autopilot is not None and len(scenario.autopilot.via) == 5
+    assert scenario.autopilot == Scenario().autopilot  # the documented default loop
+    sim = Simulator(scenario)
+    readings = sim.advance(10.0)
+    assert {r.device for r in readings} == {"gps", "feather", "touch", "motor", "lidar", "truth"}
+    assert sim.truth().speed > 0.5
+    # The relative obstacles are placed ahead of the start pose: the car is 18 m ahead, 1.5 m left.
+    car = sim.obstacles[0].position(0.0)
+    x0, y0, yaw = sim.start_pose
+    ahead = (car[0] - x0) * math.cos(yaw) + (car[1] - y0) * math.sin(yaw)
+    assert ahead == pytest.approx(18.0, abs=1e-6)
