@@ -54,17 +54,16 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=30.0)
     args = parser.parse_args()
     sgd = str(Path(sys.executable).parent / "sgd")
-    with tempfile.TemporaryDirectory() as tmp:
-        with DeviceSimulator(autopilot=True) as sim:
-            p = sim.ports
-            cpu, wall = measure(
-                [sgd, "log", "record", "--gps", p.gps, "--feather", p.feather, "--touch", p.touch, "--motor", p.motor,
-                 "--lidar", p.lidar_address, "--duration", str(args.seconds), "-o", f"{tmp}/bench.mcap"]
-            )  # fmt: skip
-            size = os.path.getsize(f"{tmp}/bench.mcap")
-            peer_cpu, peer_wall = measure(
-                [sys.executable, "-c", COPY, p.gps, p.feather, p.touch, p.motor, p.lidar[0], str(p.lidar[1]), str(args.seconds), tmp]
-            )  # fmt: skip
+    with tempfile.TemporaryDirectory() as tmp, DeviceSimulator(autopilot=True) as sim:
+        p = sim.ports
+        cpu, wall = measure(
+            [sgd, "log", "record", "--gps", p.gps, "--feather", p.feather, "--touch", p.touch, "--motor", p.motor,
+             "--lidar", p.lidar_address, "--duration", str(args.seconds), "-o", f"{tmp}/bench.mcap"]
+        )  # fmt: skip
+        size = os.path.getsize(f"{tmp}/bench.mcap")
+        peer_cpu, peer_wall = measure(
+            [sys.executable, "-c", COPY, p.gps, p.feather, p.touch, p.motor, p.lidar[0], str(p.lidar[1]), str(args.seconds), tmp]
+        )  # fmt: skip
     # Start-up (imports, port opening) is part of the child's CPU time; it is counted, not hidden.
     print(
         f"sgd log record, all devices at full rate for {args.seconds:.0f} s: {cpu:.2f} s CPU in {wall:.1f} s "

@@ -17,7 +17,6 @@ import math
 import time
 
 
-
 def simulator_speed(seconds: float) -> tuple[float, float]:
     from sgd.sim import Scenario, Simulator
 
@@ -57,7 +56,9 @@ def raycast_peer(scans: int) -> tuple[float, float, float]:
     worst = 0.0
     for (x, y, yaw), mine in zip(poses, ours, strict=True):
         segs, discs = lidar._static(x, y)
-        geoms = [LineString([(s[0], s[1]), (s[2], s[3])]) for s in segs] + [Point(d[0], d[1]).buffer(d[2], 32) for d in discs]
+        geoms = [LineString([(s[0], s[1]), (s[2], s[3])]) for s in segs] + [
+            Point(d[0], d[1]).buffer(d[2], 32) for d in discs
+        ]
         tree = shapely.STRtree(geoms)
         origin = Point(x, y)
         for i in range(LIDAR_BEAMS):
@@ -78,7 +79,9 @@ def main() -> None:
     parser.add_argument("--scans", type=int, default=200, help="lidar scans for the ray-casting comparison")
     args = parser.parse_args()
     wall, readings = simulator_speed(args.seconds)
-    print(f"simulator: {args.seconds:.0f} s simulated in {wall:.2f} s wall = {args.seconds / wall:.1f}× real time ({readings} readings)")
+    print(
+        f"simulator: {args.seconds:.0f} s simulated in {wall:.2f} s wall = {args.seconds / wall:.1f}× real time ({readings} readings)"
+    )
     ours, peer, worst = raycast_peer(args.scans)
     print(
         f"ray casting, {args.scans} scans × 811 beams: sgd {1000 * ours / args.scans:.2f} ms/scan, "
