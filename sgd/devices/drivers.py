@@ -17,10 +17,12 @@ Each driver calls ``sink(message)`` for every decoded message and every
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections.abc import Callable
 
+from ..errors import ParameterError
 from .codec import Codec, CodecStats
 from .cola import POLL_SCAN, SUBSCRIBE, UNSUBSCRIBE, ColaCodec
 from .feather import FeatherCodec
@@ -41,6 +43,8 @@ __all__ = [
     "Sink",
     "TouchDriver",
 ]
+
+log = logging.getLogger(__name__)
 
 Sink = Callable[[Message], None]
 RawSink = Callable[[str, bytes, float], None]
@@ -88,9 +92,16 @@ class Driver:
 
     def _data(self, data: bytes, t_host: float) -> None:
         if self._on_raw is not None:
-            self._on_raw(self.name, data, t_host)
+            try:
+                self._on_raw(self.name, data, t_host)
+            except Exception:
+                log.exception("%s: raw callback failed", self.name)
         for msg in self.codec.feed(data, t_host):
-            self._sink(msg)
+            try:
+                self._sink(msg)
+            except Exception:
+                # One failing message must not cost the others of the chunk.
+                log.exception("%s: sink failed on %s", self.name, type(msg).__name__)
 
     def _event(self, event: DeviceEvent) -> None:
         self._sink(event)
@@ -211,7 +222,7 @@ class MotorDriver(_SerialDriver):
         retry_s: float = 1.0,
     ) -> None:
         if period_s <= 0:
-            raise ValueError(f"period_s must be positive, got {period_s}")
+            raise ParameterError(f"period_s must be positive, got {period_s}")
         super().__init__(port, MotorCodec(), baudrate=baudrate, name=name, sink=sink, on_raw=on_raw, retry_s=retry_s)
         self.keeper = CommandKeeper(timeout_s=timeout_s)
         self.period_s = period_s
@@ -283,9 +294,9 @@ class LidarDriver(Driver):
         stall_s: float | None = 2.0,
     ) -> None:
         if mode not in ("subscribe", "poll"):
-            raise ValueError(f"mode must be 'subscribe' or 'poll', got {mode!r}")
+            raise ParameterError(f"mode must be 'subscribe' or 'poll', got {mode!r}")
         if poll_hz <= 0:
-            raise ValueError(f"poll_hz must be positive, got {poll_hz}")
+            raise ParameterError(f"poll_hz must be positive, got {poll_hz}")
         self._cola = ColaCodec()
         super().__init__(name, self._cola, sink=sink, on_raw=on_raw)
         self.mode = mode
