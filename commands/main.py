@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from . import augment, fetch, mesh, route, validate
+from . import augment, fetch, log, mesh, route, validate
 from .common import configure_logging
 
 app = typer.Typer(
@@ -26,6 +26,7 @@ app.command("validate")(validate.validate)
 app.command("augment")(augment.augment)
 app.command("mesh", no_args_is_help=True)(mesh.mesh)
 app.command("route", no_args_is_help=True)(route.route)
+app.add_typer(log.app, name="log")
 
 
 def _version(value: bool) -> None:
