@@ -669,7 +669,7 @@ def update_robot(
         "battery": battery,
         "limits": limits,
     }
-    changes = {k: v for k, v in given.items() if v is not None}
+    changes: dict[str, Any] = {k: v for k, v in given.items() if v is not None}
     p = Path(path)
     if not p.exists():
         robot = dataclasses.replace(default_robot(), **changes)
