@@ -238,6 +238,20 @@ class MotorDriver(_SerialDriver):
         with self._keeper_lock:
             return self.keeper.set(right, left, time.monotonic())
 
+    def stop_now(self) -> WheelCommand:
+        """Stop at once: ``0,0`` becomes the fresh command and is written now, not at the next tick.
+
+        For the safety layers (a hand off a handle must stop the wheels within 100 ms; the
+        10 Hz schedule alone could take that long). Thread-safe.
+        """
+        with self._keeper_lock:
+            cmd = self.keeper.set(0, 0, time.monotonic())
+            if self.link.write(encode_wheel_command(0, 0)):
+                self.sent += 1
+                if self.log_commands:
+                    self._sink(WheelCommand(0, 0, time.time()))
+        return cmd
+
     def start(self) -> MotorDriver:
         super().start()
         if not self._sender.is_alive() and not self._stop_sender.is_set():
@@ -257,9 +271,11 @@ class MotorDriver(_SerialDriver):
         n = 0
         while not self._stop_sender.is_set():
             now = time.monotonic()
+            # Written under the lock: a stop_now() cannot be overtaken by the command it replaced.
             with self._keeper_lock:
                 cmd = self.keeper.due(now)
-            if self.link.write(encode_wheel_command(cmd.right, cmd.left)):
+                written = self.link.write(encode_wheel_command(cmd.right, cmd.left))
+            if written:
                 self.sent += 1
                 if self.log_commands:
                     self._sink(WheelCommand(cmd.right, cmd.left, time.time()))

@@ -92,6 +92,10 @@ def _convert(kind: str, msg: Any, t: float) -> list[tuple[str, str, dict[str, An
                     "mag_ut": None,
                     "cal": None,
                     "device_time_ms": None,
+                    # the sender's own variances (robot_localization fuses with them)
+                    "orientation_covariance": _finite_list(msg.orientation_covariance),
+                    "angular_velocity_covariance": _finite_list(msg.angular_velocity_covariance),
+                    "linear_acceleration_covariance": _finite_list(msg.linear_acceleration_covariance),
                 },
             )
         ]

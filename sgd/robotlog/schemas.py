@@ -120,6 +120,12 @@ SCHEMAS: dict[str, dict[str, Any]] = {
             "mag_ut": ({"type": ["array", "null"], "items": _NUM}, "Magnetometer, µT (20 Hz; null in between)"),
             "cal": (_INT_OR_NULL, "Calibration status byte (255 = fully calibrated)"),
             "device_time_ms": (_INT_OR_NULL, "The Feather's time since boot, ms"),
+            "orientation_covariance": (
+                {"type": ["array", "null"], "items": _NUM},
+                "Row-major 3×3 (roll, pitch, yaw), rad², as the source sent it (imported bags; absent: not sent)",
+            ),
+            "angular_velocity_covariance": ({"type": ["array", "null"], "items": _NUM}, "Row-major 3×3, (rad/s)²"),
+            "linear_acceleration_covariance": ({"type": ["array", "null"], "items": _NUM}, "Row-major 3×3, (m/s²)²"),
         },
     ),
     "sgd.Temperature": _object(

@@ -1,0 +1,241 @@
+"""Device messages and log records → the EKF's measurements (:mod:`sgd.drive.ekf`).
+
+One conversion for each sensor, shared by the live drive (messages from the drivers or the
+simulator) and ``sgd drive --localize-only`` (records of an sgd log or an imported bag):
+
+- **motor reports** (wheel values 0…1000, magnitudes only) → speed and yaw rate with the robot
+  file's wheel model; the direction of each wheel is that of the last command sent to it;
+- **IMU samples** → yaw (heading clockwise from magnetic north → ENU yaw, with the magnetic
+  declination), yaw rate (the firmware's °/s → rad/s) and forward acceleration with gravity
+  removed through the pitch (BNO055 euler angles: pitch nose-up positive);
+- **GPS fixes** → the antenna's position in the local frame; the variance is the receiver's
+  own (GST) where it sends one, else the robot file's ``covariance.gps_variance`` scaled by
+  HDOP²; an RTK float solution is never trusted below ``float_sigma``.
+
+Variances of the IMU are the robot file's standing-still values × ``motion_factor`` (thesis
+eq. 8.10), of the odometry its ``odom_vx``/``odom_vyaw``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from ..devices.messages import GpsFix, GstData, ImuSample, MotorReport, WheelCommand
+from ..geo import LocalFrame
+from ..robot import Robot, default_robot
+from .ekf import G, GpsMeasurement, ImuMeasurement, OdomMeasurement, wrap_angle
+
+__all__ = [
+    "HAMBURG_DECLINATION_DEG",
+    "MeasurementConverter",
+    "SensorNoise",
+    "wheel_speeds",
+]
+
+#: Magnetic declination at Hamburg, 2021 (degrees east; WMM2020): the BNO055 knows magnetic north only.
+HAMBURG_DECLINATION_DEG = 3.3
+
+
+@dataclass(frozen=True, slots=True)
+class SensorNoise:
+    """The variances the filters use, from a robot file (SI units)."""
+
+    gps: float
+    imu_yaw: float
+    imu_yaw_rate: float
+    imu_accel: float
+    odom_v: float
+    odom_yaw_rate: float
+    float_sigma: float = 0.3  # m: an RTK float solution is never better than this
+
+    @classmethod
+    def from_robot(cls, robot: Robot) -> SensorNoise:
+        c = robot.covariance
+        return cls(
+            gps=c.gps_variance,
+            imu_yaw=c.imu_yaw * c.motion_factor,
+            imu_yaw_rate=c.imu_yaw_rate * c.motion_factor,
+            imu_accel=c.imu_accel_x * c.motion_factor,
+            odom_v=c.odom_vx,
+            odom_yaw_rate=c.odom_vyaw,
+        )
+
+
+def wheel_speeds(robot: Robot, right: float, left: float) -> tuple[float, float]:
+    """(v m/s, yaw rate rad/s) of signed wheel values with the robot file's model (SPEC §9)."""
+    o, g = robot.odometry, robot.geometry
+    w_r = right / o.right_factor
+    w_l = left / o.left_factor
+    return (w_r + w_l) * g.wheel_circumference / 2.0, (w_r - w_l) * g.wheel_circumference / o.track_width
+
+
+def _sign(value: int) -> float:
+    return -1.0 if value < 0 else 1.0
+
+
+class MeasurementConverter:
+    """Turns device messages into EKF measurements (see the module docstring).
+
+    Parameters
+    ----------
+    frame
+        The local metric frame GPS positions are expressed in.
+    robot
+        The robot file (wheel model, lever arms, variances).
+    declination_deg
+        Magnetic declination (east positive) added to the IMU's heading.
+    """
+
+    def __init__(
+        self,
+        frame: LocalFrame,
+        robot: Robot | None = None,
+        *,
+        declination_deg: float = HAMBURG_DECLINATION_DEG,
+    ) -> None:
+        self.frame = frame
+        self.robot = robot or default_robot()
+        self.noise = SensorNoise.from_robot(self.robot)
+        self.declination = math.radians(declination_deg)
+        self._command = WheelCommand(0, 0)
+        self._gst: tuple[float, float, float] | None = None  # (t, σ lat, σ lon)
+
+    def note_command(self, cmd: WheelCommand) -> None:
+        """The command the controller follows now (gives the wheels' directions)."""
+        self._command = cmd
+
+    def odom(self, report: MotorReport, t: float) -> OdomMeasurement | None:
+        if report.right is None or report.left is None:
+            return None
+        right = _sign(self._command.right) * abs(report.right)
+        left = _sign(self._command.left) * abs(report.left)
+        v, w = wheel_speeds(self.robot, right, left)
+        return OdomMeasurement(t, v, w, self.noise.odom_v, self.noise.odom_yaw_rate)
+
+    def imu(self, sample: ImuSample, t: float) -> ImuMeasurement | None:
+        yaw = rate = accel = None
+        pitch = 0.0
+        if sample.euler is not None:
+            _roll, pitch_deg, heading = sample.euler
+            pitch = math.radians(pitch_deg)
+            # heading: clockwise from magnetic north → ENU yaw from true east
+            yaw = wrap_angle(math.radians(90.0 - heading) - self.declination)
+        if sample.gyr is not None:
+            rate = math.radians(sample.gyr[2])
+        if sample.acc is not None:
+            accel = sample.acc[0] - G * math.sin(pitch)
+        if yaw is None and rate is None and accel is None:
+            return None
+        n = self.noise
+        return ImuMeasurement(t, yaw, rate, accel, n.imu_yaw, n.imu_yaw_rate, n.imu_accel)
+
+    def gst(self, msg: GstData, t: float) -> None:
+        if msg.lat_err is not None and msg.lon_err is not None and msg.lat_err > 0 and msg.lon_err > 0:
+            self._gst = (t, msg.lat_err, msg.lon_err)
+
+    def gps(self, fix: GpsFix, t: float) -> GpsMeasurement | None:
+        if fix.mode < 2 or fix.lat is None or fix.lon is None or not fix.status:
+            return None
+        x, y = self.frame.to_xy(fix.lat, fix.lon)
+        ve, vn = self.gps_variances(fix.status, fix.hdop, t)
+        return GpsMeasurement(t, float(x), float(y), ve, vn, fix.status)
+
+    def gps_variances(self, quality: int | None, hdop: float | None, t: float) -> tuple[float, float]:
+        """(var east, var north) of a fix: the receiver's GST of this epoch, else the robot file's × HDOP²."""
+        if self._gst is not None and abs(t - self._gst[0]) < 0.5:
+            ve, vn = self._gst[2] ** 2, self._gst[1] ** 2
+        else:
+            scale = max(hdop or 1.0, 1.0) ** 2
+            ve = vn = self.noise.gps * scale
+        if quality == 5:  # RTK float: decimetres, whatever the receiver claims
+            floor = self.noise.float_sigma**2
+            ve, vn = max(ve, floor), max(vn, floor)
+        return ve, vn
+
+    # -- log records (``sgd drive --localize-only``) ---------------------------------------------
+
+    def imu_record(self, data: dict[str, Any], t: float, *, bno055: bool) -> ImuMeasurement | None:
+        """An ``sgd.Imu`` record. ``bno055``: the record came from sgd's own Feather (euler angles,
+        magnetic heading); else (an imported ROS bag) the orientation quaternion is used as it is."""
+        av = data.get("angular_velocity") or {}
+        la = data.get("linear_acceleration") or {}
+        q = data.get("orientation") or {}
+        rate = _num(av.get("z"))
+        fx = _num(la.get("x"))
+        yaw = accel = None
+        euler = data.get("euler_deg")
+        if bno055 and isinstance(euler, list) and len(euler) == 3 and all(_num(v) is not None for v in euler):
+            heading, pitch = float(euler[2]), math.radians(float(euler[1]))
+            yaw = wrap_angle(math.radians(90.0 - heading) - self.declination)
+            accel = None if fx is None else fx - G * math.sin(pitch)
+        elif all(_num(q.get(k)) is not None for k in "xyzw") and not (
+            q.get("x") == q.get("y") == q.get("z") == 0.0 and data.get("heading_deg") is None
+        ):
+            qx, qy, qz, qw = (float(q[k]) for k in "xyzw")
+            yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+            if bno055:
+                yaw = wrap_angle(yaw - self.declination)
+            # a = f − g·R[2, 0]: the specific force minus gravity's share along the frame's x.
+            accel = None if fx is None else fx - G * 2.0 * (qx * qz - qw * qy)
+        if yaw is None and rate is None and accel is None:
+            return None
+        n = self.noise
+        # Where the source sent its own variances (a ROS bag), use them, as robot_localization does.
+        return ImuMeasurement(
+            t,
+            yaw,
+            rate,
+            accel,
+            _variance(data.get("orientation_covariance") or [], 8, n.imu_yaw),
+            _variance(data.get("angular_velocity_covariance") or [], 8, n.imu_yaw_rate),
+            _variance(data.get("linear_acceleration_covariance") or [], 0, n.imu_accel),
+        )
+
+    def odometry_record(self, data: dict[str, Any], t: float) -> OdomMeasurement | None:
+        """An ``sgd.Odometry`` record (imported nav_msgs/Odometry): twist and its covariance."""
+        v = _num((data.get("linear") or {}).get("x"))
+        w = _num((data.get("angular") or {}).get("z"))
+        if v is None or w is None:
+            return None
+        cov = data.get("twist_covariance") or []
+        var_v = _variance(cov, 0, self.noise.odom_v)
+        var_w = _variance(cov, 35, self.noise.odom_yaw_rate)
+        return OdomMeasurement(t, v, w, var_v, var_w)
+
+    def motor_record(self, data: dict[str, Any], t: float) -> OdomMeasurement | None:
+        """An ``sgd.MotorState`` record (directions from the last ``/motor/command`` noted)."""
+        right, left = data.get("right"), data.get("left")
+        if not isinstance(right, int) or not isinstance(left, int):
+            return None
+        return self.odom(MotorReport(None, right, left, None, None, None, "json"), t)
+
+    def fix_record(self, data: dict[str, Any], t: float, hdop: float | None) -> GpsMeasurement | None:
+        """A ``foxglove.LocationFix`` record: its own covariance when known (type 2/3), else the model's."""
+        lat, lon = _num(data.get("latitude")), _num(data.get("longitude"))
+        if lat is None or lon is None:
+            return None
+        x, y = self.frame.to_xy(lat, lon)
+        cov = data.get("position_covariance") or []
+        kind = data.get("position_covariance_type")
+        if kind in (2, 3) and len(cov) == 9 and _num(cov[0]) and _num(cov[4]):
+            ve, vn = float(cov[0]), float(cov[4])
+        else:
+            ve, vn = self.gps_variances(None, hdop, t)
+        return GpsMeasurement(t, float(x), float(y), ve, vn, None)
+
+
+def _num(value: Any) -> float | None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        return None
+    return float(value)
+
+
+def _variance(cov: list[Any], index: int, default: float) -> float:
+    """A diagonal element of a ROS covariance, unless missing, zero or a 'not measured' sentinel."""
+    if len(cov) > index:
+        value = _num(cov[index])
+        if value is not None and 0 < value < 1e3:
+            return value
+    return default

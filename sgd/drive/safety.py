@@ -1,0 +1,517 @@
+"""The safety layers and the subsumption manager (SPEC §9, thesis §8.4).
+
+Ten priority levels, 0 highest. Each level watches its own input and gives a
+:class:`Verdict`: stop, or a speed factor (scales speed and turn rate), a speed cap (m/s,
+keeping the curvature) and whether turning on the spot is allowed. A level whose input is
+stale or whose device is lost says *stop*. The manager applies the verdicts to the path
+follower's command (level 9); the highest-priority level that stops or limits is the
+*active* one, which the log records with its reason.
+
+=====  ==========================  ===============================================================
+level  layer                       rule
+=====  ==========================  ===============================================================
+0      :class:`TouchLayer`         wheels turn only while both handles are held (S-3). A hand is on
+                                   when the mean of the last 4 readings exceeds 2000 (SPEC §9.1)
+                                   *and* the latest reading does: letting go stops at the first
+                                   reading below the threshold, not after the mean has followed.
+1      :class:`UserDistanceLayer`  the prototype's laser rule: smoothed (4·old + new)/5, speed ×
+                                   clamp((350 − mm)/400 + 1, 0, 1); stop beyond 750 mm or when the
+                                   peak signal is below 1 (nobody there) — the user fell behind.
+2      :class:`LidarLayer`         obstacles in the corridor the robot is about to sweep: slow from
+                                   ``slow_down_distance`` (10 m, S-5), stop at the safety distance
+                                   plus a margin so the robot never gets closer than 1.0 m (S-2),
+                                   objects of 50 mm counted by a beam rule (S-4); resume only when
+                                   the way has been clear for a while.
+3–8    (reserved)
+9      :class:`FollowerLayer`      the path follower, alive only while odometry, IMU and GPS are fresh.
+=====  ==========================  ===============================================================
+
+**The beam rule (S-4).** The TiM571 samples every Δφ = 0.3333° = 5.818 mrad. An object of
+width w at range r spans w / r radians, so at least ⌊w / (r·Δφ)⌋ beams hit it: for w = 50 mm
+that is 0.86 beams at 10 m (hit with probability 0.86 per scan, a single beam when hit), 1 at
+8.6 m, 2 at 4.3 m, 4 at 2.1 m, 6 at 1.4 m, 8 at 1.0 m. A cluster of consecutive beams (ranges
+within ``cluster_gap``) counts as an object when it has at least max(1, ⌊w / (r·Δφ)⌋) beams —
+never more than a 50 mm object must produce at its range, so none is missed, while a lone
+spurious return closer than 4.3 m (where a real 50 mm object gives two or more) is ignored.
+An object must also be seen in two consecutive scans (the distance used is the larger of the
+last two), which costs 67 ms at 15 Hz.
+
+**The corridor.** The lidar's points are expressed along the circle the robot is steering
+(the follower's curvature): distance along it and offset from it; a point within half the
+robot's width plus ``corridor_margin`` of the circle is in the way. This does not depend on
+the localisation (an error of the map position cannot hide an obstacle in front of the
+robot), and it bends with the path. Turning on the spot is allowed only while nothing is
+within the circle the robot's front corners sweep (plus ``sweep_margin``).
+
+**The speed near an obstacle.** With d the distance from the lidar along the corridor and
+d_stop = safety distance + ``stop_margin``: stop when d ≤ d_stop; below 10 m the speed is
+at most v_ref·clamp((d − d_stop)/(10 − d_stop), creep, 1) and at most the speed from which the
+robot stops in d − d_stop with the reaction time ``reaction_time`` (control cycle, scan period,
+the motors' lag) and deceleration ``limits.max_accel``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..devices.feather import LaserFilter
+from ..devices.messages import LaserRange, LidarScan, TouchReading
+from ..devices.touch import THRESHOLD, HandsMonitor
+from ..errors import ParameterError
+from ..robot import Robot, default_robot
+
+__all__ = [
+    "LEVEL_NAMES",
+    "Decision",
+    "FollowerLayer",
+    "LidarLayer",
+    "Obstacle",
+    "SafetyConfig",
+    "SubsumptionManager",
+    "TouchLayer",
+    "UserDistanceLayer",
+    "Verdict",
+    "min_beams",
+]
+
+#: The levels and what they watch.
+LEVEL_NAMES = {0: "touch", 1: "user distance", 2: "lidar", 9: "path follower"}
+_INF = math.inf
+
+
+@dataclass(frozen=True, slots=True)
+class SafetyConfig:
+    """Timeouts and margins of the safety layers (the distances themselves come from the robot file)."""
+
+    touch_timeout: float = 0.25  # s: 5 readings at 20 Hz
+    laser_timeout: float = 0.25  # s: 12 readings at 50 Hz
+    lidar_timeout: float = 0.30  # s: 4 scans at 15 Hz
+    odom_timeout: float = 0.35  # s: 3 reports at 10 Hz
+    imu_timeout: float = 0.25  # s: 25 samples at 100 Hz
+    gps_timeout: float = 0.45  # s: 2 fixes at 5 Hz
+    stop_margin: float = 0.30  # m beyond the safety distance where the robot stops
+    resume_margin: float = 0.30  # m the obstacle must be beyond the stop distance to resume
+    resume_clear: float = 1.0  # s the way must stay clear before the robot resumes
+    creep: float = 0.30  # of the reference speed: the slowest approach speed before the braking curve
+    reaction_time: float = 0.40  # s from a scan to the wheels slowing (cycle + scan + motor lag)
+    corridor_margin: float = 0.12  # m beyond half the robot's width
+    sweep_margin: float = 0.10  # m beyond the front corners' circle when turning on the spot
+    cluster_gap: float = 0.15  # m of range jump that separates two objects
+    max_range: float = 25.0  # m, the TiM571's
+
+    def __post_init__(self) -> None:
+        for f in (
+            "touch_timeout",
+            "laser_timeout",
+            "lidar_timeout",
+            "odom_timeout",
+            "imu_timeout",
+            "gps_timeout",
+            "resume_clear",
+            "reaction_time",
+            "cluster_gap",
+            "max_range",
+        ):
+            value = getattr(self, f)
+            if not (math.isfinite(value) and value > 0):
+                raise ParameterError(f"safety.{f}: must be > 0, got {value}")
+        for f in ("stop_margin", "resume_margin", "corridor_margin", "sweep_margin"):
+            value = getattr(self, f)
+            if not (math.isfinite(value) and value >= 0):
+                raise ParameterError(f"safety.{f}: must be ≥ 0, got {value}")
+        if not 0 < self.creep <= 1:
+            raise ParameterError(f"safety.creep: must lie in (0, 1], got {self.creep}")
+
+
+@dataclass(frozen=True, slots=True)
+class Verdict:
+    """One level's say: ``stop``, or ``factor`` × (speed, turn rate), a ``speed_cap`` (m/s) and
+    whether turning on the spot is allowed; ``reason`` for the log."""
+
+    level: int
+    name: str
+    stop: bool = False
+    factor: float = 1.0
+    speed_cap: float = _INF
+    rotate: bool = True
+    stale: bool = False
+    reason: str = ""
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "level": self.level,
+            "name": self.name,
+            "stop": self.stop,
+            "factor": round(self.factor, 4),
+            "speed_cap": None if not math.isfinite(self.speed_cap) else round(self.speed_cap, 4),
+            "rotate": self.rotate,
+            "stale": self.stale,
+            "reason": self.reason,
+        }
+
+
+def _stale(level: int, name: str, what: str, age: float | None) -> Verdict:
+    why = f"{what}: no data" if age is None else f"{what}: stale ({age:.2f} s)"
+    return Verdict(level, name, stop=True, factor=0.0, rotate=False, stale=True, reason=why)
+
+
+class _Watched:
+    """Freshness of one input: the time of the last message and whether the device was lost."""
+
+    def __init__(self, timeout: float) -> None:
+        self.timeout = timeout
+        self.last: float | None = None
+        self.lost = False
+
+    def seen(self, t: float) -> None:
+        self.last = t if self.last is None else max(self.last, t)
+        self.lost = False
+
+    def age(self, now: float) -> float | None:
+        return None if self.last is None else now - self.last
+
+    def fresh(self, now: float) -> bool:
+        return not self.lost and self.last is not None and now - self.last <= self.timeout
+
+
+class TouchLayer:
+    """Level 0: both hands on the handles (see the module docstring)."""
+
+    level = 0
+    name = "touch"
+
+    def __init__(self, config: SafetyConfig | None = None, *, threshold: float = THRESHOLD) -> None:
+        self.config = config or SafetyConfig()
+        self.monitor = HandsMonitor(threshold=threshold)
+        self.threshold = threshold
+        self.watch = _Watched(self.config.touch_timeout)
+        self.both = False
+
+    def update(self, reading: TouchReading, t: float) -> bool:
+        """Take a reading; returns whether both hands are on now."""
+        state = self.monitor.update(reading)
+        # Letting go counts at once: the moving average lags by up to 3 readings (150 ms).
+        latest = reading.right > self.threshold and reading.left > self.threshold
+        self.both = state.both and latest
+        self.watch.seen(t)
+        return self.both
+
+    def verdict(self, now: float) -> Verdict:
+        if not self.watch.fresh(now):
+            return _stale(0, self.name, "touch strips", self.watch.age(now))
+        if not self.both:
+            return Verdict(0, self.name, stop=True, factor=0.0, rotate=False, reason="a hand is off a handle")
+        return Verdict(0, self.name)
+
+
+class UserDistanceLayer:
+    """Level 1: the distance to the user behind the robot (the prototype's laser rule)."""
+
+    level = 1
+    name = "user distance"
+
+    def __init__(self, config: SafetyConfig | None = None) -> None:
+        self.config = config or SafetyConfig()
+        self.filter = LaserFilter()
+        self.watch = _Watched(self.config.laser_timeout)
+        self.factor = 0.0
+
+    def update(self, msg: LaserRange, t: float) -> float:
+        self.factor = self.filter.update(msg)
+        self.watch.seen(t)
+        return self.factor
+
+    def verdict(self, now: float) -> Verdict:
+        if not self.watch.fresh(now):
+            return _stale(1, self.name, "user laser", self.watch.age(now))
+        if self.factor <= 0.0:
+            mm = self.filter.smoothed_mm
+            why = "the user fell behind" if mm is not None else "no user seen"
+            return Verdict(1, self.name, stop=True, factor=0.0, rotate=False, reason=why)
+        if self.factor < 1.0:
+            return Verdict(1, self.name, factor=self.factor, reason=f"user at {self.filter.smoothed_mm:.0f} mm")
+        return Verdict(1, self.name)
+
+
+def min_beams(range_m: float, *, width: float, step_rad: float) -> int:
+    """Beams an object of ``width`` at ``range_m`` is always hit by: max(1, ⌊w / (r·Δφ)⌋)."""
+    if range_m <= 0:
+        return 1
+    return max(1, math.floor(width / (range_m * step_rad) + 1e-9))
+
+
+@dataclass(frozen=True, slots=True)
+class Obstacle:
+    """The nearest object in the way: ``distance`` (m from the lidar along the corridor), its
+    nearest point (x, y in base_footprint), beams and range, and the time of the scan."""
+
+    distance: float
+    point: tuple[float, float]
+    beams: int
+    range: float
+    t: float
+
+
+class LidarLayer:
+    """Level 2: obstacles in the corridor ahead (see the module docstring)."""
+
+    level = 2
+    name = "lidar"
+
+    def __init__(self, robot: Robot | None = None, config: SafetyConfig | None = None) -> None:
+        self.robot = robot = robot or default_robot()
+        self.config = config or SafetyConfig()
+        g, lim = robot.geometry, robot.limits
+        self.mount = (g.lidar.x, g.lidar.y)
+        self.half_width = g.width / 2.0 + self.config.corridor_margin
+        front = g.length - g.rear_overhang
+        self.sweep_radius = math.hypot(front, g.width / 2.0) + self.config.sweep_margin
+        self.stop_distance = lim.safety_distance + self.config.stop_margin
+        self.slow_distance = lim.slow_down_distance
+        self.min_obstacle = lim.min_obstacle
+        self.decel = lim.max_accel
+        self.watch = _Watched(self.config.lidar_timeout)
+        self._geometry: tuple[int, int, int] | None = None
+        self._cos = self._sin = np.zeros(0)
+        self.step_rad = math.radians(0.3333)
+        self._ranges = np.zeros(0)
+        self._scan_t = 0.0
+        self._previous: Obstacle | None = None  # nearest object of the scan before
+        self._current: Obstacle | None = None
+        self._stopped_since: float | None = None
+        self._clear_since: float | None = None
+        self._curvature = 0.0
+        self._sweep = False
+        #: The object the last verdict was about (None: the way is clear).
+        self.obstacle: Obstacle | None = None
+        self.scans = 0
+
+    def update(self, scan: LidarScan, t: float) -> None:
+        """Take a scan (``DIST1``, mm × scale, 0 = no echo; device 90° = driving direction)."""
+        ch = scan.channel("DIST1") or (scan.channels16[0] if scan.channels16 else None)
+        if ch is None or not ch.values:
+            return
+        key = (ch.start_angle, ch.step, len(ch.values))
+        if key != self._geometry:
+            bearing = np.radians((ch.start_angle + np.arange(len(ch.values)) * ch.step) / 10000.0 - 90.0)
+            self._cos, self._sin = np.cos(bearing), np.sin(bearing)
+            self.step_rad = math.radians(abs(ch.step) / 10000.0) or self.step_rad
+            self._geometry = key
+        scale = ch.scale or 1.0
+        values = np.asarray(ch.values, dtype=float)
+        ranges = (values / scale + ch.offset) / 1000.0
+        ranges[(values <= 0) | (ranges > self.config.max_range)] = 0.0
+        self.update_ranges(ranges, t)
+
+    def update_ranges(self, ranges: NDArray[np.float64], t: float) -> None:
+        """Take a scan as ranges (m, 0 = no echo) on the last scan's beam geometry."""
+        if len(ranges) != len(self._cos):
+            raise ParameterError(f"lidar: {len(ranges)} ranges for a geometry of {len(self._cos)} beams")
+        self._ranges = ranges
+        self._scan_t = t
+        self.watch.seen(t)
+        self.scans += 1
+        # Each scan is judged once, in the corridor of the latest command's circle.
+        self._previous, self._current = self._current, self._nearest(self._curvature)
+        self._sweep = self._sweep_clear()
+
+    # -- the corridor -----------------------------------------------------------------------------
+
+    def _nearest(self, curvature: float) -> Obstacle | None:
+        """The nearest object in the corridor of the circle with ``curvature`` (1/m) in this scan."""
+        r = self._ranges
+        valid = r > 0.05
+        if not valid.any():
+            return None
+        px = self.mount[0] + r * self._cos
+        py = self.mount[1] + r * self._sin
+        if abs(curvature) < 1e-4:
+            along = px
+            offset = np.abs(py)
+            ahead = along >= 0.0
+        else:
+            radius = 1.0 / curvature
+            # distance from the circle's centre (0, R), and the angle swept from the robot
+            dy = py - radius
+            rho = np.hypot(px, dy)
+            theta = np.arctan2(px, -dy * math.copysign(1.0, radius))
+            along = abs(radius) * theta
+            offset = np.abs(rho - abs(radius))
+            ahead = (theta >= 0.0) & (theta <= math.pi)
+        distance = along - self.mount[0]
+        inside = valid & ahead & (offset <= self.half_width) & (distance <= self.slow_distance + 2.0)
+        idx = np.nonzero(inside)[0]
+        if idx.size == 0:
+            return None
+        # clusters: runs of consecutive beams whose ranges do not jump
+        breaks = np.nonzero((np.diff(idx) > 1) | (np.abs(np.diff(r[idx])) > self.config.cluster_gap))[0] + 1
+        best: Obstacle | None = None
+        for run in np.split(idx, breaks):
+            rmin = float(r[run].min())
+            if len(run) < min_beams(rmin, width=self.min_obstacle, step_rad=self.step_rad):
+                continue
+            j = int(run[np.argmin(distance[run])])
+            d = float(distance[j])
+            if best is None or d < best.distance:
+                best = Obstacle(d, (float(px[j]), float(py[j])), len(run), rmin, self._scan_t)
+        return best
+
+    def _sweep_clear(self) -> bool:
+        r = self._ranges
+        valid = r > 0.05
+        if not valid.any():
+            return True
+        px = self.mount[0] + r[valid] * self._cos[valid]
+        py = self.mount[1] + r[valid] * self._sin[valid]
+        return bool((np.hypot(px, py) > self.sweep_radius).all())
+
+    def speed_cap(self, distance: float, v_ref: float) -> float:
+        """The speed allowed with an object ``distance`` m ahead (see the module docstring)."""
+        cfg = self.config
+        avail = distance - self.stop_distance
+        if avail <= 0:
+            return 0.0
+        if distance >= self.slow_distance:
+            return _INF
+        ramp = v_ref * min(1.0, max(cfg.creep, avail / (self.slow_distance - self.stop_distance)))
+        a, tr = self.decel, cfg.reaction_time
+        brake = a * (-tr + math.sqrt(tr * tr + 2.0 * avail / a))
+        return min(ramp, brake)
+
+    def verdict(self, now: float, *, curvature: float = 0.0, v_ref: float = 1.0, rotating: bool = False) -> Verdict:
+        if not self.watch.fresh(now):
+            self.obstacle = None
+            return _stale(2, self.name, "lidar", self.watch.age(now))
+        self._curvature = 0.0 if rotating else curvature
+        rotate = self._sweep
+        current, previous = self._current, self._previous
+        # seen in two consecutive scans: the farther of the two sightings counts
+        if current is not None and previous is not None:
+            seen = current if current.distance >= previous.distance else replace(previous, t=current.t)
+        else:
+            seen = None
+        self.obstacle = seen
+        d = seen.distance if seen is not None else _INF
+        if rotating:
+            # on the spot only the swept circle matters
+            return Verdict(2, self.name, rotate=rotate, reason="" if rotate else "something within the turning circle")
+        if d <= self.stop_distance:
+            self._stopped_since = now if self._stopped_since is None else self._stopped_since
+            self._clear_since = None
+            return Verdict(2, self.name, stop=True, factor=0.0, rotate=rotate, reason=f"obstacle at {d:.2f} m")
+        if self._stopped_since is not None:
+            # stopped for an obstacle: resume only when it has been clear for a while
+            if d > self.stop_distance + self.config.resume_margin:
+                self._clear_since = now if self._clear_since is None else self._clear_since
+                if now - self._clear_since >= self.config.resume_clear:
+                    self._stopped_since = self._clear_since = None
+            else:
+                self._clear_since = None
+            if self._stopped_since is not None:
+                return Verdict(
+                    2, self.name, stop=True, factor=0.0, rotate=rotate, reason=f"waiting for the way to clear ({d:.2f} m)"
+                )
+        cap = self.speed_cap(d, v_ref)
+        if math.isfinite(cap):
+            return Verdict(2, self.name, speed_cap=cap, rotate=rotate, reason=f"obstacle at {d:.2f} m")
+        return Verdict(2, self.name, rotate=rotate)
+
+    @property
+    def blocked(self) -> bool:
+        """Whether the layer holds the robot for an obstacle now."""
+        return self._stopped_since is not None
+
+
+class FollowerLayer:
+    """Level 9's inputs: the path follower drives only while odometry, IMU and GPS are fresh."""
+
+    level = 9
+    name = "path follower"
+
+    def __init__(self, config: SafetyConfig | None = None, *, gps: bool = True) -> None:
+        cfg = config or SafetyConfig()
+        self.inputs = {"odometry": _Watched(cfg.odom_timeout), "imu": _Watched(cfg.imu_timeout)}
+        if gps:
+            self.inputs["gps"] = _Watched(cfg.gps_timeout)
+        self.reason = ""
+
+    def seen(self, what: str, t: float) -> None:
+        if what in self.inputs:
+            self.inputs[what].seen(t)
+
+    def lost(self, what: str) -> None:
+        if what in self.inputs:
+            self.inputs[what].lost = True
+
+    def verdict(self, now: float) -> Verdict:
+        for what, watch in self.inputs.items():
+            if not watch.fresh(now):
+                if watch.lost:
+                    return Verdict(9, self.name, stop=True, factor=0.0, rotate=False, stale=True, reason=f"{what}: device lost")
+                return _stale(9, self.name, what, watch.age(now))
+        if self.reason:
+            return Verdict(9, self.name, stop=True, factor=0.0, rotate=False, reason=self.reason)
+        return Verdict(9, self.name)
+
+
+@dataclass(frozen=True, slots=True)
+class Decision:
+    """The manager's output: the command to send, the deciding level, and every level's verdict."""
+
+    v: float
+    yaw_rate: float
+    active_level: int
+    reason: str
+    verdicts: tuple[Verdict, ...] = field(default=())
+
+    @property
+    def stopped(self) -> bool:
+        return self.v == 0.0 and self.yaw_rate == 0.0
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "v": self.v,
+            "yaw_rate": self.yaw_rate,
+            "active_level": self.active_level,
+            "active": LEVEL_NAMES.get(self.active_level, f"level {self.active_level}"),
+            "reason": self.reason,
+            "levels": [v.to_dict() for v in self.verdicts],
+        }
+
+
+class SubsumptionManager:
+    """Applies the verdicts of the levels, in priority order, to the follower's command."""
+
+    LEVELS = 10
+
+    def arbitrate(self, verdicts: Iterable[Verdict], v: float, yaw_rate: float, *, rotating: bool) -> Decision:
+        """The command after all verdicts (see the module docstring); ``v``, ``yaw_rate`` from level 9."""
+        ordered = tuple(sorted(verdicts, key=lambda x: x.level))
+        for verdict in ordered:
+            if not 0 <= verdict.level < self.LEVELS:
+                raise ParameterError(f"verdict level {verdict.level}: must lie in 0…{self.LEVELS - 1}")
+        if not (math.isfinite(v) and math.isfinite(yaw_rate)):
+            return Decision(0.0, 0.0, 9, "non-finite command from the follower", ordered)
+        for verdict in ordered:
+            if verdict.stop:
+                return Decision(0.0, 0.0, verdict.level, verdict.reason, ordered)
+        out_v, out_w = v, yaw_rate
+        active, reason = 9, ""
+        for verdict in ordered:
+            before = (out_v, out_w)
+            if verdict.factor < 1.0:
+                out_v *= verdict.factor
+                out_w *= verdict.factor
+            if out_v > verdict.speed_cap:
+                scale = verdict.speed_cap / out_v if out_v > 0 else 0.0
+                out_v, out_w = verdict.speed_cap, out_w * scale
+            if rotating and not verdict.rotate:
+                out_w = 0.0
+            if (out_v, out_w) != before and active == 9:
+                active, reason = verdict.level, verdict.reason
+        return Decision(out_v, out_w, active, reason, ordered)
