@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from . import augment, fetch, mesh, route
+from . import augment, fetch, mesh, route, serve
 from .common import configure_logging
 
 app = typer.Typer(
@@ -25,6 +25,7 @@ app.command("fetch", no_args_is_help=False)(fetch.fetch)
 app.command("augment")(augment.augment)
 app.command("mesh", no_args_is_help=True)(mesh.mesh)
 app.command("route", no_args_is_help=True)(route.route)
+app.command("serve")(serve.serve)
 
 
 def _version(value: bool) -> None:

@@ -58,6 +58,16 @@ def route(
             "--at", help="When the route is walked (ISO 8601; closures are checked then). Default: now.", metavar="TIME"
         ),
     ] = None,
+    server: Annotated[
+        str | None,
+        typer.Option(
+            "--server", help="Ask a running 'sgd serve' at HOST:PORT instead of routing here.", metavar="HOST:PORT"
+        ),
+    ] = None,
+    token: Annotated[
+        str | None,
+        typer.Option("--token", envvar="SGD_TOKEN", help="The server's token, if it needs one.", metavar="SECRET"),
+    ] = None,
     plot: PlotOption = None,
     output: OutputOption = "-",
 ) -> None:
@@ -67,6 +77,23 @@ def route(
     sgd route "Berliner Tor 21" --from 53.5537574,10.0240248
     """
     from sgd.errors import ParameterError
+
+    if server is not None:
+        _route_on_server(
+            server,
+            token,
+            dest,
+            start,
+            profile=profile,
+            format=format,
+            lang=lang,
+            max_snap=max_snap,
+            at=at,
+            list_profiles=list_profiles,
+            output=output,
+            local_only={"--map": map, "--addresses": addresses, "--profiles": profiles, "--plot": plot},
+        )
+        return
     from sgd.profiles import builtin_profiles, load_profiles
 
     profile_set = builtin_profiles()
@@ -110,3 +137,66 @@ def route(
         emit_text(result.summary_text(lang=lang), output)
     if plot is not None:
         result.plot(plot)
+
+
+def _route_on_server(
+    server: str,
+    token: str | None,
+    dest: str | None,
+    start: str | None,
+    *,
+    profile: str,
+    format: RouteFormat,
+    lang: str,
+    max_snap: float,
+    at: str | None,
+    list_profiles: bool,
+    output: str,
+    local_only: dict[str, object],
+) -> None:
+    """``sgd route --server``: the same request and output, answered by ``sgd serve``."""
+    from sgd.client import MapClient, parse_server_address
+    from sgd.errors import ParameterError
+    from sgd.route import route_geojson, route_gpx, route_text
+    from sgd.routing import parse_place
+
+    for option, value in local_only.items():
+        if value:
+            raise ParameterError(f"{option}: not available with --server (the server has its own map and profiles)")
+    host, port = parse_server_address(server)
+    with MapClient(host, port, token=token) as client:
+        if list_profiles:
+            found = client.info()["profiles"]
+            if format == "json":
+                emit_json(found, output)
+            else:
+                emit_text("\n".join(f"{p['name']:20s} {p['description']}" for p in found), output)
+            return
+        if dest is None:
+            raise ParameterError("DEST: give a destination (an address or lat,lon)")
+        if start is None:
+            raise ParameterError("--from: give the start (lat,lon)")
+        origin = parse_place(start)
+        if origin.kind != "latlon":
+            raise ParameterError(f"--from: {start!r}: with --server the start is a position (lat,lon)")
+        target = parse_place(dest)
+        if target.kind == "node":
+            raise ParameterError(f"DEST: {dest!r}: with --server the destination is an address or lat,lon")
+        position = (origin.lat or 0.0, origin.lon or 0.0)
+        doc = client.route(
+            (target.lat or 0.0, target.lon or 0.0) if target.kind == "latlon" else None,
+            start=position,
+            address=target.text if target.kind == "address" else None,
+            profile=profile,
+            lang=lang,
+            at=at,
+            max_snap_m=None if max_snap == 5.0 else max_snap,  # 5 m is the server's limit too
+        )
+    if format == "json":
+        emit_json(doc, output)
+    elif format == "geojson":
+        emit_json(route_geojson(doc), output)
+    elif format == "gpx":
+        emit_text(route_gpx(doc), output)
+    else:
+        emit_text(route_text(doc, lang=lang), output)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING, Any
@@ -38,7 +39,7 @@ if TYPE_CHECKING:
     from .instructions import Instruction
     from .routing import Snap
 
-__all__ = ["LaneChange", "Route"]
+__all__ = ["LaneChange", "Route", "route_geojson", "route_gpx", "route_text"]
 
 _NODE_KINDS = ("centre", "interpolated", "lane")
 _EDGE_KINDS = ("centre", "lane", "link", "ring")
@@ -244,62 +245,13 @@ class Route:
         }
 
     def to_geojson(self, *, lang: str = "en") -> dict[str, Any]:
-        g = self.graph
-        summary = self.to_json(lang=lang)
-        line = {
-            "type": "Feature",
-            "geometry": {"type": "LineString", "coordinates": [[float(g.lon[i]), float(g.lat[i])] for i in self.path]},
-            "properties": {
-                k: summary[k] for k in ("profile", "length_m", "duration_s", "cost", "right_share", "from", "to")
-            },
-        }
-        points = [
-            {
-                "type": "Feature",
-                "geometry": {"type": "Point", "coordinates": [ins["lon"], ins["lat"]]},
-                "properties": {k: v for k, v in ins.items() if k not in ("lat", "lon")},
-            }
-            for ins in summary["instructions"]
-        ]
-        return {"type": "FeatureCollection", "features": [line, *points]}
+        return route_geojson(self.to_json(lang=lang))
 
     def to_gpx(self, *, lang: str = "en") -> str:
-        from xml.sax.saxutils import escape
-
-        g = self.graph
-        name = escape(f"{self.start.label} → {self.dest.label}")
-        lines = [
-            "<?xml version='1.0' encoding='UTF-8'?>",
-            '<gpx version="1.1" creator="sgd" xmlns="http://www.topografix.com/GPX/1/1">',
-            f"  <metadata><name>{name}</name><desc>map data © OpenStreetMap contributors, ODbL</desc></metadata>",
-        ]
-        for ins in self.instructions(lang=lang):
-            lines.append(
-                f'  <wpt lat="{ins.lat:.8f}" lon="{ins.lon:.8f}"><name>{escape(ins.text)}</name><type>{escape(ins.type)}</type></wpt>'
-            )
-        lines.append(f"  <trk><name>{name}</name><desc>{escape(self.profile.name)}</desc><trkseg>")
-        lines.extend(f'    <trkpt lat="{g.lat[i]:.8f}" lon="{g.lon[i]:.8f}" />' for i in self.path)
-        lines.append("  </trkseg></trk>")
-        lines.append("</gpx>")
-        return "\n".join(lines) + "\n"
+        return route_gpx(self.to_json(lang=lang))
 
     def summary_text(self, *, lang: str = "en") -> str:
-        from .instructions import format_duration, text_for
-
-        t = text_for(lang)
-        lines = [
-            t["title"].format(dest=self.dest.label, profile=self.profile.name),
-            t["figures"].format(
-                length=f"{self.length_m:.0f}",
-                duration=format_duration(self.duration_s, lang=lang),
-                speed=f"{self.profile.walking_speed:g}",
-                cost=f"{self.cost:.1f}",
-                right=f"{self.right_share() * 100:.0f}",
-            ),
-        ]
-        for number, ins in enumerate(self.instructions(lang=lang), start=1):
-            lines.append(f"{number:3d}. {ins.text}")
-        return "\n".join(lines) + "\n"
+        return route_text(self.to_json(lang=lang), lang=lang)
 
     def plot(self, path: PathLike) -> None:
         """The route over the map, as PNG or SVG."""
@@ -320,6 +272,68 @@ class Route:
         ax.legend(loc="upper right", fontsize="small", markerscale=1.5)
         fig.text(0.01, 0.005, "map data © OpenStreetMap contributors, ODbL", fontsize=7, color="0.4")
         save_figure(fig, path)
+
+
+# -- representations of the JSON document (also of a route a map server sent) --------------------
+
+
+def route_geojson(doc: Mapping[str, Any]) -> dict[str, Any]:
+    """A ``sgd.route/1`` document as GeoJSON: the line, and a point per instruction."""
+    line = {
+        "type": "Feature",
+        "geometry": {"type": "LineString", "coordinates": [[w["lon"], w["lat"]] for w in doc["waypoints"]]},
+        "properties": {k: doc[k] for k in ("profile", "length_m", "duration_s", "cost", "right_share", "from", "to")},
+    }
+    points = [
+        {
+            "type": "Feature",
+            "geometry": {"type": "Point", "coordinates": [ins["lon"], ins["lat"]]},
+            "properties": {k: v for k, v in ins.items() if k not in ("lat", "lon")},
+        }
+        for ins in doc["instructions"]
+    ]
+    return {"type": "FeatureCollection", "features": [line, *points]}
+
+
+def route_gpx(doc: Mapping[str, Any]) -> str:
+    """A ``sgd.route/1`` document as GPX 1.1: a waypoint per instruction and the track."""
+    from xml.sax.saxutils import escape
+
+    name = escape(f"{doc['from']['label']} → {doc['to']['label']}")
+    lines = [
+        "<?xml version='1.0' encoding='UTF-8'?>",
+        '<gpx version="1.1" creator="sgd" xmlns="http://www.topografix.com/GPX/1/1">',
+        f"  <metadata><name>{name}</name><desc>map data © OpenStreetMap contributors, ODbL</desc></metadata>",
+    ]
+    for ins in doc["instructions"]:
+        lines.append(
+            f'  <wpt lat="{ins["lat"]:.8f}" lon="{ins["lon"]:.8f}"><name>{escape(ins["text"])}</name><type>{escape(ins["type"])}</type></wpt>'
+        )
+    lines.append(f"  <trk><name>{name}</name><desc>{escape(doc['profile'])}</desc><trkseg>")
+    lines.extend(f'    <trkpt lat="{w["lat"]:.8f}" lon="{w["lon"]:.8f}" />' for w in doc["waypoints"])
+    lines.append("  </trkseg></trk>")
+    lines.append("</gpx>")
+    return "\n".join(lines) + "\n"
+
+
+def route_text(doc: Mapping[str, Any], *, lang: str = "en") -> str:
+    """A ``sgd.route/1`` document as the text ``sgd route`` prints: title, figures, instructions."""
+    from .instructions import format_duration, text_for
+
+    t = text_for(lang)
+    lines = [
+        t["title"].format(dest=doc["to"]["label"], profile=doc["profile"]),
+        t["figures"].format(
+            length=f"{doc['length_m']:.0f}",
+            duration=format_duration(doc["duration_s"], lang=lang),
+            speed=f"{doc['walking_speed_m_s']:g}",
+            cost=f"{doc['cost']:.1f}",
+            right=f"{doc['right_share'] * 100:.0f}",
+        ),
+    ]
+    for number, ins in enumerate(doc["instructions"], start=1):
+        lines.append(f"{number:3d}. {ins['text']}")
+    return "\n".join(lines) + "\n"
 
 
 def _num(value: Any) -> float | None:

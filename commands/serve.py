@@ -1,0 +1,105 @@
+"""``sgd serve``: the map server — routes and shared obstacles for robots over TCP/JSON."""
+
+from __future__ import annotations
+
+import logging
+import sys
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+
+class _ServerLogFormatter(logging.Formatter):
+    converter = time.gmtime
+
+    def __init__(self) -> None:
+        super().__init__("%(asctime)s sgd serve: %(message)s", datefmt="%Y-%m-%dT%H:%M:%SZ")
+
+
+def _configure_server_log() -> None:
+    """Request lines on stderr, with a UTC timestamp (quiet with -q, like every message)."""
+    root = logging.getLogger("sgd")
+    server_log = logging.getLogger("sgd.server")
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(_ServerLogFormatter())
+    server_log.handlers[:] = [handler]
+    server_log.propagate = False
+    server_log.setLevel(logging.INFO if root.isEnabledFor(logging.WARNING) else logging.ERROR)
+
+
+def serve(
+    map: Annotated[
+        Path | None,
+        typer.Option(
+            "--map",
+            help="A .npz graph, a .nav file or an augmented .osm (default: the embedded Lohmühlenpark).",
+            metavar="MAP",
+        ),
+    ] = None,
+    addresses: Annotated[
+        Path | None,
+        typer.Option("--addresses", help="Address list (.adr or .json) to use instead of the map's.", metavar="FILE"),
+    ] = None,
+    profiles: Annotated[
+        list[Path] | None,
+        typer.Option(
+            "--profiles",
+            help="More profiles: a YAML file, a directory of them, or the thesis's users XML (repeatable).",
+            metavar="FILE|DIR",
+        ),
+    ] = None,
+    host: Annotated[
+        str, typer.Option("--host", help="Address to listen on; anything but loopback needs --token.")
+    ] = "127.0.0.1",
+    port: Annotated[int, typer.Option("--port", help="TCP port (0: any free port).", min=0, max=65535)] = 7070,
+    obstacles: Annotated[
+        Path, typer.Option("--obstacles", help="The SQLite obstacle database (created if missing).", metavar="DB")
+    ] = Path("obstacles.db"),
+    token: Annotated[
+        str | None,
+        typer.Option(
+            "--token",
+            envvar="SGD_TOKEN",
+            help="Shared secret robots send as \"token\"; obstacle changes always need it.",
+            metavar="SECRET",
+        ),
+    ] = None,
+    watch: Annotated[bool, typer.Option("--watch", help="Reload the map when its file changes.")] = False,
+    workers: Annotated[
+        int | None, typer.Option("--workers", help="Threads for route searches (default: the cores).", min=1)
+    ] = None,
+    max_connections: Annotated[
+        int, typer.Option("--max-connections", help="Connections at most; more get 'busy'.", min=1)
+    ] = 256,
+    request_timeout: Annotated[
+        float, typer.Option("--request-timeout", help="Seconds a request may take.", min=0.001)
+    ] = 10.0,
+    idle_timeout: Annotated[
+        float, typer.Option("--idle-timeout", help="Seconds before an idle connection is closed.", min=0.001)
+    ] = 600.0,
+) -> None:
+    """Serve routes and shared obstacles to robots: one JSON object per line over TCP.
+
+    The thesis's request works as it is:
+    {"mode": 0, "username": "default", "start": [53.5537574, 10.0240248], "dest": [0.0, 0.0], "address": "Berliner Tor 21"}
+    SIGHUP (or --watch) reloads the map without downtime; SIGINT/SIGTERM stop the server.
+    """
+    import os
+
+    from sgd.server import MapServer, ServerConfig
+
+    _configure_server_log()
+    config = ServerConfig(
+        host=host,
+        port=port,
+        token=token,
+        workers=workers or os.cpu_count() or 1,
+        max_connections=max_connections,
+        request_timeout_s=request_timeout,
+        idle_timeout_s=idle_timeout,
+        watch=watch,
+    )
+    server = MapServer(map, obstacles=obstacles, config=config, addresses=addresses, profiles=profiles or ())
+    server.run()
