@@ -170,9 +170,17 @@ class NavGraph:
 
     def edge_index(self, u: int, v: int) -> int:
         """Index of the edge u → v (node indices); -1 when there is none."""
-        start, end = int(self.indptr[u]), int(self.indptr[u + 1])
-        hits = np.nonzero(self.target[start:end] == v)[0]
-        return int(start + hits[0]) if hits.size else -1
+        # Plain lists: a scan of a node's few out-edges is far cheaper than numpy calls, and
+        # routes, instructions and obstacle placement look up many edges one by one.
+        lists = self.__dict__.get("_csr_lists")
+        if lists is None:
+            lists = self.__dict__["_csr_lists"] = (self.indptr.tolist(), self.target.tolist())
+        indptr, target = lists
+        u, v = int(u), int(v)
+        for j in range(indptr[u], indptr[u + 1]):
+            if target[j] == v:
+                return j
+        return -1
 
     def counts(self) -> dict[str, int]:
         kinds = np.bincount(self.kind, minlength=3)

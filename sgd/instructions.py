@@ -284,7 +284,13 @@ def instructions_for_route(route: Route, *, lang: str = "en") -> list[Instructio
     for i in range(1, len(centre) - 1):
         if abs(turns[i]) < 30:
             continue
-        rivals = [j for j in range(len(centre)) if abs(cum[j] - cum[i]) < TURN_WINDOW_M and abs(turns[j]) >= 30]
+        # cum grows along the route: the nodes within the window form one run around i
+        lo, hi = i, i
+        while lo > 0 and cum[i] - cum[lo - 1] < TURN_WINDOW_M:
+            lo -= 1
+        while hi < len(centre) - 1 and cum[hi + 1] - cum[i] < TURN_WINDOW_M:
+            hi += 1
+        rivals = [j for j in range(lo, hi + 1) if abs(turns[j]) >= 30]
         keep_turn[i] = max(rivals, key=lambda j: (abs(turns[j]), -j)) == i
     first = edge_between(centre[0], centre[1])
     bearing = (90.0 - math.degrees(math.atan2(ys[1] - ys[0], xs[1] - xs[0]))) % 360.0

@@ -223,12 +223,18 @@ def _finite(obj: Any) -> Any:
 
 
 def encode_answer(answer: Mapping[str, Any]) -> bytes:
-    """An answer as one compact JSON line (UTF-8, strict JSON, ``\\n``-terminated)."""
+    """An answer as one compact JSON line (UTF-8, strict JSON, ``\\n``-terminated).
+
+    orjson writes a route in a tenth of the time of :func:`json.dumps`; it writes NaN and
+    infinities as ``null``, so an answer is always strict JSON.
+    """
+    import orjson
+
     try:
-        text = json.dumps(answer, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
-    except ValueError:
-        text = json.dumps(_finite(answer), separators=(",", ":"), ensure_ascii=False, allow_nan=False)
-    return text.encode("utf-8") + b"\n"
+        return orjson.dumps(answer, option=orjson.OPT_APPEND_NEWLINE)
+    except TypeError:  # a key that is not a string, an integer beyond 64 bits, …
+        text = json.dumps(_finite(answer), separators=(",", ":"), ensure_ascii=False, allow_nan=False, default=str)
+        return text.encode("utf-8") + b"\n"
 
 
 def error_answer(code: str, message: str, *, request_id: Any = None, **extra: Any) -> dict[str, Any]:

@@ -120,12 +120,12 @@ class Route:
     def _ways_with_lanes(self, e: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
         """Centre edges whose endpoints both have lane nodes (their way is wide enough)."""
         g = self.graph
-        has_lanes = self.__dict__.get("_has_lanes")
+        has_lanes = g.__dict__.get("_has_lanes")  # per graph, not per route: a server makes many routes
         if has_lanes is None:
             has_lanes = np.zeros(g.n_nodes, dtype=bool)
             has_lanes[g.anchor[g.kind == NODE_LANE]] = True
-            self.__dict__["_has_lanes"] = has_lanes
-        src = g.source()[e]
+            g.__dict__["_has_lanes"] = has_lanes
+        src = np.searchsorted(g.indptr, e, side="right") - 1
         return has_lanes[src] & has_lanes[g.target[e]]  # type: ignore[no-any-return]
 
     def lane_changes(self) -> list[LaneChange]:
@@ -200,26 +200,44 @@ class Route:
 
     def to_json(self, *, lang: str = "en") -> dict[str, Any]:
         g = self.graph
-        src = g.source()
-        segments = []
-        for e in self.edges:
-            side = int(g.side[e])
-            segments.append(
-                {
-                    "from": int(g.node_id[src[e]]),
-                    "to": int(g.node_id[g.target[e]]),
-                    "length_m": round(float(g.length[e]), 3),
-                    "kind": _EDGE_KINDS[int(g.edge_kind[e])],
-                    "side": "right" if side < 0 else "left" if side > 0 else "centre",
-                    "highway": g.highway_names[int(g.highway[e])] or None,
-                    "surface": g.surface_names[int(g.surface[e])] or None,
-                    "width": _num(g.width[e]),
-                    "slope": _num(g.slope[e]),
-                    "hazard": _num(g.hazard[e]),
-                    "name": g.way_names[int(g.way_name[e])] or None,
-                    "cost": round(float(self.costs.cost[e]), 4),
-                }
-            )
+        # Columns fetched at once (numpy scalars one by one are slow; a map server does this a lot).
+        e = np.asarray(self.edges, dtype=np.int64)
+        p = np.asarray(self.path, dtype=np.int64)
+        ids = g.node_id[p].tolist()
+        columns = zip(
+            g.length[e].tolist(),
+            g.edge_kind[e].tolist(),
+            g.side[e].tolist(),
+            g.highway[e].tolist(),
+            g.surface[e].tolist(),
+            g.width[e].tolist(),
+            g.slope[e].tolist(),
+            g.hazard[e].tolist(),
+            g.way_name[e].tolist(),
+            self.costs.cost[e].tolist(),
+            strict=True,
+        )
+        segments = [
+            {
+                "from": ids[k],
+                "to": ids[k + 1],
+                "length_m": round(length, 3),
+                "kind": _EDGE_KINDS[kind],
+                "side": "right" if side < 0 else "left" if side > 0 else "centre",
+                "highway": g.highway_names[highway] or None,
+                "surface": g.surface_names[surface] or None,
+                "width": _num(width),
+                "slope": _num(slope),
+                "hazard": _num(hazard),
+                "name": g.way_names[name] or None,
+                "cost": round(cost, 4),
+            }
+            for k, (length, kind, side, highway, surface, width, slope, hazard, name, cost) in enumerate(columns)
+        ]
+        waypoints = [
+            {"node": node, "lat": lat, "lon": lon, "kind": _NODE_KINDS[kind]}
+            for node, lat, lon, kind in zip(ids, g.lat[p].tolist(), g.lon[p].tolist(), g.kind[p].tolist(), strict=True)
+        ]
         return {
             "schema": "sgd.route/1",
             "profile": self.profile.name,
@@ -231,15 +249,7 @@ class Route:
             "cost": round(self.cost, 4),
             "right_share": round(self.right_share(), 4),
             "at": datetime.fromtimestamp(self.at, tz=UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
-            "waypoints": [
-                {
-                    "node": int(g.node_id[i]),
-                    "lat": float(g.lat[i]),
-                    "lon": float(g.lon[i]),
-                    "kind": _NODE_KINDS[int(g.kind[i])],
-                }
-                for i in self.path
-            ],
+            "waypoints": waypoints,
             "segments": segments,
             "instructions": [ins.to_json() for ins in self.instructions(lang=lang)],
         }

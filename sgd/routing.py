@@ -234,6 +234,7 @@ class Router:
     def __post_init__(self) -> None:
         self._lock = threading.Lock()
         self._costs: dict[tuple[str, int, tuple[bool, ...]], EdgeCosts] = {}
+        self._eligible: dict[tuple[int, bool], tuple[EdgeCosts, NDArray[np.bool_]]] = {}
         self._local = threading.local()
         self._tree: Any = None
         self._max_edge = float(self.graph.length.max()) if self.graph.n_edges else 0.0
@@ -276,8 +277,10 @@ class Router:
 
     def distance_to_map(self, lat: float, lon: float) -> tuple[float, int]:
         """(metres to the nearest point of any edge, the nearest node index)."""
+        return self._distance_xy(*self._xy(lat, lon))
+
+    def _distance_xy(self, px: float, py: float) -> tuple[float, int]:
         g = self.graph
-        px, py = self._xy(lat, lon)
         tree = self._kdtree()
         d_node, nearest = tree.query([px, py])
         radius = d_node + self._max_edge / 2.0 + 1e-6
@@ -302,6 +305,20 @@ class Router:
         return best, int(nearest)
 
     def _eligible_nodes(self, costs: EdgeCosts, *, entering: bool) -> NDArray[np.bool_]:
+        """Nodes a route can leave (enter) under these costs; cached per costs object (read-only)."""
+        key = (id(costs), entering)
+        cached = self._eligible.get(key)
+        if cached is not None and cached[0] is costs:  # the object itself is kept, so its id is not reused
+            return cached[1]
+        ok = self._compute_eligible(costs, entering=entering)
+        ok.flags.writeable = False
+        with self._lock:
+            if len(self._eligible) > 128:
+                self._eligible.clear()
+            self._eligible[key] = (costs, ok)
+        return ok
+
+    def _compute_eligible(self, costs: EdgeCosts, *, entering: bool) -> NDArray[np.bool_]:
         finite = np.isfinite(costs.cost)
         if entering:
             ok = np.zeros(self.graph.n_nodes, dtype=bool)
@@ -329,29 +346,30 @@ class Router:
         g = self.graph
         eligible = self._eligible_nodes(costs, entering=role == "destination")
         if blocked_nodes is not None:
-            eligible &= blocked_nodes == 0
+            eligible = eligible & (blocked_nodes == 0)
         if p.kind == "node":
             index = g.index_of(p.node_id or 0)
             return Snap(p, (index,), 0.0, p.describe())
         if p.kind == "address":
             return self._snap_address(p, eligible, max_snap_m=max_snap_m, role=role)
         assert p.lat is not None and p.lon is not None
-        distance, _ = self.distance_to_map(p.lat, p.lon)
+        px, py = self._xy(p.lat, p.lon)
+        distance, _ = self._distance_xy(px, py)
         if distance > max_snap_m:
             raise SnapError(
                 f"{role} {p.describe()} is {distance:.1f} m from the nearest point of the map; "
                 f"the limit is {max_snap_m:g} m (P-2), so sgd will not guide from there"
             )
-        px, py = self._xy(p.lat, p.lon)
         nearest = self._nearest_eligible(px, py, eligible)
         if nearest is None:
             raise NoRouteError(f"{role} {p.describe()}: no usable node near it (all blocked)", reason="blocked")
         # Other usable nodes within the snap distance are kept as fall-backs (nearest first): the
         # nearest node may lie on a small separate piece of the network (a path around a pitch).
         tree = self._kdtree()
-        around = [int(i) for i in tree.query_ball_point([px, py], max_snap_m) if eligible[i] and i != nearest]
-        around.sort(key=lambda i: (self.graph.x[i] - px) ** 2 + (self.graph.y[i] - py) ** 2)
-        return Snap(p, (nearest, *around), distance, p.describe())
+        near = np.asarray(tree.query_ball_point([px, py], max_snap_m), dtype=np.int64)
+        near = near[eligible[near] & (near != nearest)]
+        order = np.argsort((g.x[near] - px) ** 2 + (g.y[near] - py) ** 2, kind="stable")
+        return Snap(p, (nearest, *near[order].tolist()), distance, p.describe())
 
     def _nearest_eligible(self, px: float, py: float, eligible: NDArray[np.bool_]) -> int | None:
         tree = self._kdtree()

@@ -104,7 +104,7 @@ class ServerConfig:
     workers
         Threads for route searches (default: the number of cores).
     max_connections, max_pending
-        At most this many connections, and queued searches (default 32 per worker).
+        At most this many connections, and queued searches (default: ``max_connections``).
     max_line_bytes
         The longest request line.
     request_timeout_s, line_timeout_s, idle_timeout_s, write_timeout_s
@@ -164,7 +164,9 @@ class ServerConfig:
 
     @property
     def pending_limit(self) -> int:
-        return self.max_pending if self.max_pending is not None else 32 * self.workers
+        # A connection has at most one request in flight, so by default the connection limit
+        # bounds the queue; a smaller max_pending sheds load with 'busy' instead.
+        return self.max_pending if self.max_pending is not None else self.max_connections
 
 
 def is_loopback(host: str) -> bool:
