@@ -12,10 +12,9 @@ import typer
 
 
 class _ServerLogFormatter(logging.Formatter):
-    converter = time.gmtime
-
     def __init__(self) -> None:
         super().__init__("%(asctime)s sgd serve: %(message)s", datefmt="%Y-%m-%dT%H:%M:%SZ")
+        self.converter = time.gmtime  # UTC, as the Z says
 
 
 def _configure_server_log() -> None:
@@ -62,7 +61,7 @@ def serve(
         typer.Option(
             "--token",
             envvar="SGD_TOKEN",
-            help="Shared secret robots send as \"token\"; obstacle changes always need it.",
+            help='Shared secret robots send as "token"; obstacle changes always need it.',
             metavar="SECRET",
         ),
     ] = None,

@@ -18,6 +18,7 @@ Example::
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import math
@@ -117,8 +118,19 @@ def error_from_answer(answer: dict[str, Any]) -> SgdError:
         exc = ServerTimeoutError(message, code=code)
     else:
         exc = ServerError(message, code=code)
-    exc.code = code  # type: ignore[attr-defined]
+    setattr(exc, "code", code)  # noqa: B010 - every class gets the answer's code, not only ServerError's
     return exc
+
+
+def _closing_notice(answer: dict[str, Any], request_id: Any) -> bool:
+    """An ``idle``/``busy`` line the server sent before closing (not the answer to ``request_id``)."""
+    error = answer.get("error")
+    return (
+        not answer.get("ok")
+        and isinstance(error, dict)
+        and error.get("code") in ("idle", "busy")
+        and (request_id is None or answer.get("id") != request_id)
+    )
 
 
 class MapClient:
@@ -141,7 +153,9 @@ class MapClient:
         The server's error answer, as the matching subclass (see the module docstring).
     """
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 7070, *, token: str | None = None, timeout: float = 30.0) -> None:
+    def __init__(
+        self, host: str = "127.0.0.1", port: int = 7070, *, token: str | None = None, timeout: float = 30.0
+    ) -> None:
         if not isinstance(port, int) or not 0 < port < 65536:
             raise ParameterError(f"port: must be 1…65535, got {port!r}")
         if not (isinstance(timeout, (int, float)) and math.isfinite(timeout) and timeout > 0):
@@ -174,10 +188,8 @@ class MapClient:
     def _close(self) -> None:
         for item in (self._file, self._sock):
             if item is not None:
-                try:
+                with contextlib.suppress(OSError):
                     item.close()
-                except OSError:
-                    pass
         self._file = self._sock = None
 
     def __enter__(self) -> MapClient:
@@ -212,36 +224,45 @@ class MapClient:
         with self._lock:
             body.setdefault("id", next(self._ids))
             line = json.dumps(body, ensure_ascii=False, allow_nan=False).encode("utf-8") + b"\n"
-            raw = b""
             for attempt in (1, 2):
-                try:
-                    raw = self._exchange(line)
-                    break
-                except (BrokenPipeError, ConnectionResetError, ConnectionAbortedError) as exc:
-                    # the server closed an idle connection: reconnect once
+                answer = self._answer(self._send_and_read(line, last_try=attempt == 2))
+                if attempt == 1 and _closing_notice(answer, body["id"]):
+                    # the server closed this connection while it was idle and said so: reconnect once
                     self._close()
-                    if attempt == 2:
-                        raise NetworkError(f"map server {self.host}:{self.port}: {exc}") from None
-                except TimeoutError:
-                    self._close()
-                    raise NetworkError(
-                        f"map server {self.host}:{self.port}: no answer within {self.timeout:g} s"
-                    ) from None
-                except OSError as exc:
-                    self._close()
-                    raise NetworkError(f"map server {self.host}:{self.port}: {exc.strerror or exc}") from None
+                    continue
+                break
+            if not answer.get("ok") and _closing_notice(answer, None):
+                self._close()  # the server closes after idle and busy notices
+        if not answer.get("ok"):
+            raise error_from_answer(answer)
+        return answer
+
+    def _send_and_read(self, line: bytes, *, last_try: bool) -> bytes:
+        for attempt in (1, 2):
+            try:
+                return self._exchange(line)
+            except (BrokenPipeError, ConnectionResetError, ConnectionAbortedError) as exc:
+                # the server closed an idle connection: reconnect once
+                self._close()
+                if attempt == 2 or last_try:
+                    raise NetworkError(f"map server {self.host}:{self.port}: {exc}") from None
+            except TimeoutError:
+                self._close()
+                raise NetworkError(f"map server {self.host}:{self.port}: no answer within {self.timeout:g} s") from None
+            except OSError as exc:
+                self._close()
+                raise NetworkError(f"map server {self.host}:{self.port}: {exc.strerror or exc}") from None
+        raise NetworkError(f"map server {self.host}:{self.port}: no answer")
+
+    def _answer(self, raw: bytes) -> dict[str, Any]:
+        import orjson
+
         try:
-            answer = json.loads(raw)
-        except ValueError:
+            answer = orjson.loads(raw)
+        except orjson.JSONDecodeError:
             raise ServerError(f"map server {self.host}:{self.port}: the answer is not JSON") from None
         if not isinstance(answer, dict):
             raise ServerError(f"map server {self.host}:{self.port}: the answer is not a JSON object")
-        if not answer.get("ok"):
-            error = error_from_answer(answer)
-            if isinstance(answer.get("error"), dict) and answer["error"].get("code") in ("idle", "busy"):
-                with self._lock:
-                    self._close()  # the server closes after these
-            raise error
         return answer
 
     def route(

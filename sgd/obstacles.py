@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import contextlib
 import heapq
+import itertools
 import logging
 import math
 import os
@@ -60,6 +61,8 @@ __all__ = [
     "ObstacleStoreError",
     "Placement",
     "check_position",
+    "iso_time",
+    "lifetime_for",
 ]
 
 log = logging.getLogger(__name__)
@@ -245,7 +248,7 @@ class ObstacleMapper:
         centre = self._centre_path(a, b)
         span = 0.0
         if centre:
-            span = sum(float(g.length[g.edge_index(u, v)]) for u, v in zip(centre, centre[1:], strict=False))
+            span = sum(float(g.length[g.edge_index(u, v)]) for u, v in itertools.pairwise(centre))
         else:
             log.info("obstacle: no centreline way of at most %g m between nodes %d and %d", self.max_span_m, a, b)
             centre = [a, b]

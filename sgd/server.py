@@ -64,11 +64,11 @@ from .obstacles import (
     Placement,
     check_position,
     iso_time,
+    lifetime_for,
 )
-from .profiles import ProfileSet, UnknownProfileError, builtin_profiles, load_profiles
+from .profiles import UnknownProfileError, builtin_profiles, load_profiles
 from .protocol import (
     BadRequestError,
-    ProtocolError,
     ServerBusyError,
     ServerError,
     ServerTimeoutError,
@@ -286,7 +286,7 @@ def _load_state(
 
 def _request_id(request: dict[str, Any]) -> Any:
     value = request.get("id")
-    if value is None or isinstance(value, (int, float)) and not isinstance(value, bool):
+    if value is None or (isinstance(value, (int, float)) and not isinstance(value, bool)):
         return value
     if isinstance(value, str) and len(value) <= _MAX_ID_CHARS:
         return value
@@ -500,7 +500,9 @@ class MapServer:
                     self._on_connection, cfg.host, cfg.port, reuse_address=True, backlog=128
                 )
             except OSError as exc:
-                raise ParameterError(f"--host/--port: cannot listen on {cfg.host}:{cfg.port} ({exc.strerror})") from None
+                raise ParameterError(
+                    f"--host/--port: cannot listen on {cfg.host}:{cfg.port} ({exc.strerror})"
+                ) from None
         except BaseException:
             await self._shutdown_pools()
             raise
@@ -643,7 +645,7 @@ class MapServer:
             stamp = self._stamp()
             if stamp is None or stamp == self._map_stamp:
                 continue
-            await asyncio.sleep(interval)  # let a writer finish; reload what is there then
+            await asyncio.sleep(min(interval, 0.25))  # a writer still at work changes it again
             if self._stamp() != stamp:
                 continue
             if not await self.reload(reason="map file changed"):
@@ -706,7 +708,9 @@ class MapServer:
         given = request.get("token")
         if not isinstance(given, str) or not hmac.compare_digest(given.encode("utf-8"), token.encode("utf-8")):
             what = "obstacle changes need" if mode in ("report", "clear") else "this server needs"
-            raise UnauthorizedError(f"{what} the server's token: send it as \"token\"" + (" (wrong token)" if given else ""))
+            raise UnauthorizedError(
+                f'{what} the server\'s token: send it as "token"' + (" (wrong token)" if given else "")
+            )
 
     # -- connections -----------------------------------------------------------------------------
 
@@ -903,13 +907,19 @@ class MapServer:
         return await self._compute(job)
 
     async def _report(self, request: dict[str, Any]) -> dict[str, Any]:
-        position = _position(request, "start", "the robot's position")
-        next_point = _position(request, "dest", "the next point of the path")
+        # the thesis's field names (start = the robot's position, dest = the next path point),
+        # or the plainer position/next
+        position = _position(request, "position" if "position" in request else "start", "the robot's position")
+        next_point = _position(request, "next" if "next" in request else "dest", "the next point of the path")
         kind = _text(request, "class", default=DEFAULT_OBSTACLE_CLASS)
         assert kind is not None
         if kind not in OBSTACLE_CLASSES:
             raise BadRequestError(f"class: {kind!r} is not one of {', '.join(OBSTACLE_CLASSES)}")
         lifetime = _number(request, "lifetime_s")
+        try:
+            lifetime_for(kind, lifetime)
+        except ParameterError as exc:
+            raise BadRequestError(str(exc)) from None
         reporter = _text(request, "robot") or _text(request, "username") or ""
         note = _text(request, "note") or ""
         now = float(self.clock())
@@ -950,8 +960,8 @@ class MapServer:
             out["why"] = state.unplaced.get(obstacle.id, "not placed")
         else:
             out["placed"] = True
-            out["nodes"] = [int(g.node_id[i]) for i in placement.centre]
-            out["blocked_nodes"] = len(placement.nodes)
+            out["nodes"] = g.node_id[list(placement.centre)].tolist()
+            out["blocked_nodes"] = g.node_id[list(placement.nodes)].tolist()
             out["blocked_edges"] = len(placement.edges)
             out["span_m"] = placement.span_m
             out["snap_m"] = list(placement.snap_m)
@@ -983,7 +993,9 @@ class MapServer:
             ids = sorted(set(items))
             unknown = [i for i in ids if i not in self._active]
             if unknown:
-                raise UnknownObstacleError(f"no active obstacle with id {', '.join(map(str, unknown))}; nothing cleared")
+                raise UnknownObstacleError(
+                    f"no active obstacle with id {', '.join(map(str, unknown))}; nothing cleared"
+                )
         assert self._store is not None
         cleared: list[int] = await self._db(self._store.clear, ids)
         state = self._current(float(self.clock()))

@@ -15,7 +15,7 @@ from sgd.osmio import read_osm
 BOX = "53.5545,10.0205,53.5565,10.0230"
 
 
-WORKING = ["fetch", "augment", "mesh", "route"]
+WORKING = ["fetch", "augment", "mesh", "route", "serve"]
 
 
 def test_help_lists_only_working_commands(run_sgd) -> None:

@@ -61,8 +61,14 @@ def make_requests(n: int, seed: int) -> list[dict]:
     pool: list[dict] = []
     while len(pool) < 400:
         a, b = rng.sample(centre, 2)
-        start = [float(g.lat[a]) + rng.uniform(-0.7, 0.7) * metre_lat, float(g.lon[a]) + rng.uniform(-0.7, 0.7) * metre_lon]
-        dest = [float(g.lat[b]) + rng.uniform(-0.7, 0.7) * metre_lat, float(g.lon[b]) + rng.uniform(-0.7, 0.7) * metre_lon]
+        start = [
+            float(g.lat[a]) + rng.uniform(-0.7, 0.7) * metre_lat,
+            float(g.lon[a]) + rng.uniform(-0.7, 0.7) * metre_lon,
+        ]
+        dest = [
+            float(g.lat[b]) + rng.uniform(-0.7, 0.7) * metre_lat,
+            float(g.lon[b]) + rng.uniform(-0.7, 0.7) * metre_lon,
+        ]
         try:
             router.route(f"{dest[0]},{dest[1]}", start=f"{start[0]},{start[1]}")
         except (NoRouteError, SnapError):
@@ -170,15 +176,17 @@ def cli_per_request(requests: list[dict]) -> float:
 
 
 def percentile(sorted_ms: list[float], p: float) -> float:
-    return sorted_ms[min(len(sorted_ms) - 1, int(round(p / 100 * (len(sorted_ms) - 1))))]
+    return sorted_ms[min(len(sorted_ms) - 1, round(p / 100 * (len(sorted_ms) - 1)))]
 
 
 def report(title: str, latencies: list[float], errors: int, elapsed: float) -> float:
     ms = sorted(x * 1e3 for x in latencies)
     rate = len(ms) / elapsed
-    print(f"{title}: {len(ms)} requests, errors {errors}; {rate:.0f} requests/s; latency p50 "
-          f"{percentile(ms, 50):.1f} ms, p95 {percentile(ms, 95):.1f} ms, p99 {percentile(ms, 99):.1f} ms, "
-          f"max {ms[-1]:.1f} ms")
+    print(
+        f"{title}: {len(ms)} requests, errors {errors}; {rate:.0f} requests/s; latency p50 "
+        f"{percentile(ms, 50):.1f} ms, p95 {percentile(ms, 95):.1f} ms, p99 {percentile(ms, 99):.1f} ms, "
+        f"max {ms[-1]:.1f} ms"
+    )
     return rate
 
 
@@ -211,7 +219,9 @@ def main() -> None:
     print(f"  server RSS {before:.0f} MB before, {after:.0f} MB after {2 * len(requests)} requests")
     library = in_process(requests[: min(2000, len(requests))])
     cli = cli_per_request(requests[: args.cli_runs])
-    print(f"library in-process, one thread, no network: {library:.0f} routes/s (closed-loop serve/library = {closed / library:.2f})")
+    print(
+        f"library in-process, one thread, no network: {library:.0f} routes/s (closed-loop serve/library = {closed / library:.2f})"
+    )
     print(f"sgd route, one process per request: {cli:.2f} routes/s (closed-loop serve/CLI = {closed / cli:.0f}x)")
 
 
