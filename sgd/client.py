@@ -241,6 +241,8 @@ class MapClient:
         for attempt in (1, 2):
             try:
                 return self._exchange(line)
+            except NetworkError:  # cannot connect: already said so
+                raise
             except (BrokenPipeError, ConnectionResetError, ConnectionAbortedError) as exc:
                 # the server closed an idle connection: reconnect once
                 self._close()

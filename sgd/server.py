@@ -273,6 +273,10 @@ def _load_state(
     lat0, lon0 = float(loaded.graph.lat[0]), float(loaded.graph.lon[0])
     router.distance_to_map(lat0, lon0)
     router.costs(profiles.get("default"), at=now)
+    with contextlib.suppress(SgdError):  # one route pays for the lazy imports and caches of the first request
+        g = loaded.graph
+        far = int(np.argmax((g.x - g.x[0]) ** 2 + (g.y - g.y[0]) ** 2))
+        router.route(str(int(g.node_id[far])), start=str(int(g.node_id[0])), at=now).to_json()
     mapper = ObstacleMapper(router, max_snap_m=max_snap_m)
     state = _MapState(loaded, router, mapper, generation, time.time(), {}, {})
     for obstacle in obstacles:

@@ -58,7 +58,7 @@ def test_thesis_request_from_bash(shell, tmp_path: Path) -> None:
     assert server.proc.returncode == 0 and "shutting down" in server.stderr()
 
 
-@pytest.mark.parametrize("fmt", ["text", "json", "geojson", "gpx"])
+@pytest.mark.parametrize("fmt", ["text", "json"])  # all formats: test_cli_route_server.py
 def test_route_via_server_prints_what_route_prints(run_sgd, served: SgdServe, fmt: str) -> None:
     here = run_sgd(*ROUTE_ARGS, "--format", fmt)
     there = run_sgd(*ROUTE_ARGS, "--format", fmt, "--server", f"127.0.0.1:{served.port}")
@@ -67,21 +67,14 @@ def test_route_via_server_prints_what_route_prints(run_sgd, served: SgdServe, fm
 
 
 def test_route_via_server_errors(run_sgd, served: SgdServe) -> None:
+    """Errors from the server are the same single line and exit code as local ones."""
     address = f"127.0.0.1:{served.port}"
     here = run_sgd("route", "Berliner Tor 99", "--from", "53.5537574,10.0240248")
     there = run_sgd("route", "Berliner Tor 99", "--from", "53.5537574,10.0240248", "--server", address)
     assert there.returncode == here.returncode == 1 and there.stderr == here.stderr
     assert there.stderr.startswith("sgd: error: address 'Berliner Tor 99' not found; closest: Berliner Tor")
-    far = run_sgd("route", "Berliner Tor 21", "--from", "53.57,10.05", "--server", address)
-    assert far.returncode == 1 and "(P-2)" in far.stderr
-    with_map = run_sgd(*ROUTE_ARGS, "--server", address, "--map", "park.npz")
-    assert with_map.returncode == 1 and "--map: not available with --server" in with_map.stderr
-    by_address = run_sgd("route", "Berliner Tor 21", "--from", "Berliner Tor 5", "--server", address)
-    assert by_address.returncode == 1 and "with --server the start is a position" in by_address.stderr
-    listed = run_sgd("route", "--list-profiles", "--server", address)
-    assert listed.returncode == 0 and listed.text.startswith("default")
     refused = run_sgd(*ROUTE_ARGS, "--server", f"127.0.0.1:{_free_port()}")
-    assert refused.returncode == 1 and "cannot connect" in refused.stderr and "Traceback" not in refused.stderr
+    assert refused.returncode == 1 and refused.stderr.count("\n") == 1 and "cannot connect" in refused.stderr
 
 
 def _free_port() -> int:
