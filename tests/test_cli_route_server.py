@@ -7,13 +7,13 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from sgd_cli.main import app
 from typer.testing import CliRunner
 
 from sgd.addresses import AddressNotFoundError
 from sgd.errors import NetworkError, ParameterError
 from sgd.routing import SnapError
 from sgd.server import MapServer, ServerConfig, ServerThread
-from sgd_cli.main import app
 
 ROUTE = ["route", "Berliner Tor 21", "--from", "53.5537574,10.0240248", "--at", "2026-12-13T10:00:00Z"]
 runner = CliRunner()
