@@ -276,7 +276,8 @@ def _load_state(
     with contextlib.suppress(SgdError):  # one route pays for the lazy imports and caches of the first request
         g = loaded.graph
         far = int(np.argmax((g.x - g.x[0]) ** 2 + (g.y - g.y[0]) ** 2))
-        router.route(str(int(g.node_id[far])), start=str(int(g.node_id[0])), at=now).to_json()
+        ends = [parse_place((float(g.lat[i]), float(g.lon[i]))) for i in (0, far)]
+        router.route(ends[1], start=ends[0], at=now).to_json()
     mapper = ObstacleMapper(router, max_snap_m=max_snap_m)
     state = _MapState(loaded, router, mapper, generation, time.time(), {}, {})
     for obstacle in obstacles:
