@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING, Any
@@ -38,7 +39,7 @@ if TYPE_CHECKING:
     from .instructions import Instruction
     from .routing import Snap
 
-__all__ = ["LaneChange", "Route"]
+__all__ = ["LaneChange", "Route", "route_geojson", "route_gpx", "route_text"]
 
 _NODE_KINDS = ("centre", "interpolated", "lane")
 _EDGE_KINDS = ("centre", "lane", "link", "ring")
@@ -119,12 +120,12 @@ class Route:
     def _ways_with_lanes(self, e: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
         """Centre edges whose endpoints both have lane nodes (their way is wide enough)."""
         g = self.graph
-        has_lanes = self.__dict__.get("_has_lanes")
+        has_lanes = g.__dict__.get("_has_lanes")  # per graph, not per route: a server makes many routes
         if has_lanes is None:
             has_lanes = np.zeros(g.n_nodes, dtype=bool)
             has_lanes[g.anchor[g.kind == NODE_LANE]] = True
-            self.__dict__["_has_lanes"] = has_lanes
-        src = g.source()[e]
+            g.__dict__["_has_lanes"] = has_lanes
+        src = np.searchsorted(g.indptr, e, side="right") - 1
         return has_lanes[src] & has_lanes[g.target[e]]  # type: ignore[no-any-return]
 
     def lane_changes(self) -> list[LaneChange]:
@@ -199,26 +200,44 @@ class Route:
 
     def to_json(self, *, lang: str = "en") -> dict[str, Any]:
         g = self.graph
-        src = g.source()
-        segments = []
-        for e in self.edges:
-            side = int(g.side[e])
-            segments.append(
-                {
-                    "from": int(g.node_id[src[e]]),
-                    "to": int(g.node_id[g.target[e]]),
-                    "length_m": round(float(g.length[e]), 3),
-                    "kind": _EDGE_KINDS[int(g.edge_kind[e])],
-                    "side": "right" if side < 0 else "left" if side > 0 else "centre",
-                    "highway": g.highway_names[int(g.highway[e])] or None,
-                    "surface": g.surface_names[int(g.surface[e])] or None,
-                    "width": _num(g.width[e]),
-                    "slope": _num(g.slope[e]),
-                    "hazard": _num(g.hazard[e]),
-                    "name": g.way_names[int(g.way_name[e])] or None,
-                    "cost": round(float(self.costs.cost[e]), 4),
-                }
-            )
+        # Columns fetched at once (numpy scalars one by one are slow; a map server does this a lot).
+        e = np.asarray(self.edges, dtype=np.int64)
+        p = np.asarray(self.path, dtype=np.int64)
+        ids = g.node_id[p].tolist()
+        columns = zip(
+            g.length[e].tolist(),
+            g.edge_kind[e].tolist(),
+            g.side[e].tolist(),
+            g.highway[e].tolist(),
+            g.surface[e].tolist(),
+            g.width[e].tolist(),
+            g.slope[e].tolist(),
+            g.hazard[e].tolist(),
+            g.way_name[e].tolist(),
+            self.costs.cost[e].tolist(),
+            strict=True,
+        )
+        segments = [
+            {
+                "from": ids[k],
+                "to": ids[k + 1],
+                "length_m": round(length, 3),
+                "kind": _EDGE_KINDS[kind],
+                "side": "right" if side < 0 else "left" if side > 0 else "centre",
+                "highway": g.highway_names[highway] or None,
+                "surface": g.surface_names[surface] or None,
+                "width": _num(width),
+                "slope": _num(slope),
+                "hazard": _num(hazard),
+                "name": g.way_names[name] or None,
+                "cost": round(cost, 4),
+            }
+            for k, (length, kind, side, highway, surface, width, slope, hazard, name, cost) in enumerate(columns)
+        ]
+        waypoints = [
+            {"node": node, "lat": lat, "lon": lon, "kind": _NODE_KINDS[kind]}
+            for node, lat, lon, kind in zip(ids, g.lat[p].tolist(), g.lon[p].tolist(), g.kind[p].tolist(), strict=True)
+        ]
         return {
             "schema": "sgd.route/1",
             "profile": self.profile.name,
@@ -230,76 +249,19 @@ class Route:
             "cost": round(self.cost, 4),
             "right_share": round(self.right_share(), 4),
             "at": datetime.fromtimestamp(self.at, tz=UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
-            "waypoints": [
-                {
-                    "node": int(g.node_id[i]),
-                    "lat": float(g.lat[i]),
-                    "lon": float(g.lon[i]),
-                    "kind": _NODE_KINDS[int(g.kind[i])],
-                }
-                for i in self.path
-            ],
+            "waypoints": waypoints,
             "segments": segments,
             "instructions": [ins.to_json() for ins in self.instructions(lang=lang)],
         }
 
     def to_geojson(self, *, lang: str = "en") -> dict[str, Any]:
-        g = self.graph
-        summary = self.to_json(lang=lang)
-        line = {
-            "type": "Feature",
-            "geometry": {"type": "LineString", "coordinates": [[float(g.lon[i]), float(g.lat[i])] for i in self.path]},
-            "properties": {
-                k: summary[k] for k in ("profile", "length_m", "duration_s", "cost", "right_share", "from", "to")
-            },
-        }
-        points = [
-            {
-                "type": "Feature",
-                "geometry": {"type": "Point", "coordinates": [ins["lon"], ins["lat"]]},
-                "properties": {k: v for k, v in ins.items() if k not in ("lat", "lon")},
-            }
-            for ins in summary["instructions"]
-        ]
-        return {"type": "FeatureCollection", "features": [line, *points]}
+        return route_geojson(self.to_json(lang=lang))
 
     def to_gpx(self, *, lang: str = "en") -> str:
-        from xml.sax.saxutils import escape
-
-        g = self.graph
-        name = escape(f"{self.start.label} → {self.dest.label}")
-        lines = [
-            "<?xml version='1.0' encoding='UTF-8'?>",
-            '<gpx version="1.1" creator="sgd" xmlns="http://www.topografix.com/GPX/1/1">',
-            f"  <metadata><name>{name}</name><desc>map data © OpenStreetMap contributors, ODbL</desc></metadata>",
-        ]
-        for ins in self.instructions(lang=lang):
-            lines.append(
-                f'  <wpt lat="{ins.lat:.8f}" lon="{ins.lon:.8f}"><name>{escape(ins.text)}</name><type>{escape(ins.type)}</type></wpt>'
-            )
-        lines.append(f"  <trk><name>{name}</name><desc>{escape(self.profile.name)}</desc><trkseg>")
-        lines.extend(f'    <trkpt lat="{g.lat[i]:.8f}" lon="{g.lon[i]:.8f}" />' for i in self.path)
-        lines.append("  </trkseg></trk>")
-        lines.append("</gpx>")
-        return "\n".join(lines) + "\n"
+        return route_gpx(self.to_json(lang=lang))
 
     def summary_text(self, *, lang: str = "en") -> str:
-        from .instructions import format_duration, text_for
-
-        t = text_for(lang)
-        lines = [
-            t["title"].format(dest=self.dest.label, profile=self.profile.name),
-            t["figures"].format(
-                length=f"{self.length_m:.0f}",
-                duration=format_duration(self.duration_s, lang=lang),
-                speed=f"{self.profile.walking_speed:g}",
-                cost=f"{self.cost:.1f}",
-                right=f"{self.right_share() * 100:.0f}",
-            ),
-        ]
-        for number, ins in enumerate(self.instructions(lang=lang), start=1):
-            lines.append(f"{number:3d}. {ins.text}")
-        return "\n".join(lines) + "\n"
+        return route_text(self.to_json(lang=lang), lang=lang)
 
     def plot(self, path: PathLike) -> None:
         """The route over the map, as PNG or SVG."""
@@ -320,6 +282,68 @@ class Route:
         ax.legend(loc="upper right", fontsize="small", markerscale=1.5)
         fig.text(0.01, 0.005, "map data © OpenStreetMap contributors, ODbL", fontsize=7, color="0.4")
         save_figure(fig, path)
+
+
+# -- representations of the JSON document (also of a route a map server sent) --------------------
+
+
+def route_geojson(doc: Mapping[str, Any]) -> dict[str, Any]:
+    """A ``sgd.route/1`` document as GeoJSON: the line, and a point per instruction."""
+    line = {
+        "type": "Feature",
+        "geometry": {"type": "LineString", "coordinates": [[w["lon"], w["lat"]] for w in doc["waypoints"]]},
+        "properties": {k: doc[k] for k in ("profile", "length_m", "duration_s", "cost", "right_share", "from", "to")},
+    }
+    points = [
+        {
+            "type": "Feature",
+            "geometry": {"type": "Point", "coordinates": [ins["lon"], ins["lat"]]},
+            "properties": {k: v for k, v in ins.items() if k not in ("lat", "lon")},
+        }
+        for ins in doc["instructions"]
+    ]
+    return {"type": "FeatureCollection", "features": [line, *points]}
+
+
+def route_gpx(doc: Mapping[str, Any]) -> str:
+    """A ``sgd.route/1`` document as GPX 1.1: a waypoint per instruction and the track."""
+    from xml.sax.saxutils import escape
+
+    name = escape(f"{doc['from']['label']} → {doc['to']['label']}")
+    lines = [
+        "<?xml version='1.0' encoding='UTF-8'?>",
+        '<gpx version="1.1" creator="sgd" xmlns="http://www.topografix.com/GPX/1/1">',
+        f"  <metadata><name>{name}</name><desc>map data © OpenStreetMap contributors, ODbL</desc></metadata>",
+    ]
+    for ins in doc["instructions"]:
+        lines.append(
+            f'  <wpt lat="{ins["lat"]:.8f}" lon="{ins["lon"]:.8f}"><name>{escape(ins["text"])}</name><type>{escape(ins["type"])}</type></wpt>'
+        )
+    lines.append(f"  <trk><name>{name}</name><desc>{escape(doc['profile'])}</desc><trkseg>")
+    lines.extend(f'    <trkpt lat="{w["lat"]:.8f}" lon="{w["lon"]:.8f}" />' for w in doc["waypoints"])
+    lines.append("  </trkseg></trk>")
+    lines.append("</gpx>")
+    return "\n".join(lines) + "\n"
+
+
+def route_text(doc: Mapping[str, Any], *, lang: str = "en") -> str:
+    """A ``sgd.route/1`` document as the text ``sgd route`` prints: title, figures, instructions."""
+    from .instructions import format_duration, text_for
+
+    t = text_for(lang)
+    lines = [
+        t["title"].format(dest=doc["to"]["label"], profile=doc["profile"]),
+        t["figures"].format(
+            length=f"{doc['length_m']:.0f}",
+            duration=format_duration(doc["duration_s"], lang=lang),
+            speed=f"{doc['walking_speed_m_s']:g}",
+            cost=f"{doc['cost']:.1f}",
+            right=f"{doc['right_share'] * 100:.0f}",
+        ),
+    ]
+    for number, ins in enumerate(doc["instructions"], start=1):
+        lines.append(f"{number:3d}. {ins['text']}")
+    return "\n".join(lines) + "\n"
 
 
 def _num(value: Any) -> float | None:
