@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from . import augment, fetch, log, mesh, route, serve, validate
+from . import augment, drive, fetch, log, mesh, route, serve, validate
 from .common import configure_logging
 
 app = typer.Typer(
@@ -28,6 +28,7 @@ app.command("mesh", no_args_is_help=True)(mesh.mesh)
 app.command("route", no_args_is_help=True)(route.route)
 app.add_typer(log.app, name="log")
 app.command("serve")(serve.serve)
+app.command("drive", no_args_is_help=True)(drive.drive)
 
 
 def _version(value: bool) -> None:

@@ -2,10 +2,13 @@
 
 The state is 2-D: pose, speed, yaw rate and acceleration,
 
-    s = [x, y, yaw, v, ω, a]      (m, m, rad counter-clockwise from east, m/s, rad/s, m/s²)
+    s = [x, y, yaw, v, ω, a, b]   (m, m, rad counter-clockwise from east, m/s, rad/s, m/s², rad)
 
 of ``base_footprint`` (the rear axle midpoint), driven by a unicycle model with constant
-acceleration and yaw rate between measurements (process noise as spectral densities, Q = q·dt,
+acceleration and yaw rate between measurements; b is the offset of the IMU's heading (its
+magnetometer calibration and the declination's error, ~1°), a random walk so slow that it is
+learnt from the GPS track while the robot drives and then keeps the heading honest when the
+GPS degrades (process noise as spectral densities, Q = q·dt,
 as robot_localization does). The filter is filterpy's :class:`ExtendedKalmanFilter` with the
 nonlinear prediction in :meth:`PoseFilter.predict_x`; every measurement is a filterpy update
 with its own Jacobian and noise.
@@ -55,8 +58,9 @@ __all__ = [
 ]
 
 #: The state, in order.
-STATE_NAMES = ("x", "y", "yaw", "v", "yaw_rate", "accel")
-_X, _Y, _YAW, _V, _W, _A = range(6)
+STATE_NAMES = ("x", "y", "yaw", "v", "yaw_rate", "accel", "heading_bias")
+_X, _Y, _YAW, _V, _W, _A, _B = range(7)
+_N = len(STATE_NAMES)
 #: Standard gravity, m/s².
 G = 9.80665
 
@@ -144,14 +148,27 @@ class ImuAverager:
             self._n_acc += 1
         self._var = (m.var_yaw, m.var_yaw_rate, m.var_accel)
 
-    def flush(self) -> ImuMeasurement | None:
-        """The mean of the samples since the last flush (``None`` when there were none)."""
+    def flush(self, at: float | None = None) -> ImuMeasurement | None:
+        """The mean of the samples since the last flush (``None`` when there were none).
+
+        ``at``: report the mean at this time (the end of the cycle), the heading carried
+        forward by the mean yaw rate over the difference — the filter then needs no extra
+        prediction step for it.
+        """
         if not self._t:
             return None
+        t_mean = sum(self._t) / len(self._t)
+        yaw = math.atan2(self._yaw_s, self._yaw_c) if self._n_yaw else None
+        rate = self._rate / self._n_rate if self._n_rate else None
+        t_out = t_mean
+        if at is not None and 0.0 <= at - t_mean <= 0.2:
+            t_out = at
+            if yaw is not None and rate is not None:
+                yaw = wrap_angle(yaw + rate * (at - t_mean))
         out = ImuMeasurement(
-            t=sum(self._t) / len(self._t),
-            yaw=math.atan2(self._yaw_s, self._yaw_c) if self._n_yaw else None,
-            yaw_rate=self._rate / self._n_rate if self._n_rate else None,
+            t=t_out,
+            yaw=yaw,
+            yaw_rate=rate,
             accel=self._acc / self._n_acc if self._n_acc else None,
             var_yaw=self._var[0],
             var_yaw_rate=self._var[1],
@@ -179,8 +196,9 @@ class FilterConfig:
         (x, y) of the GPS antenna in ``base_footprint`` (m): the lever arm.
     imu_position
         x of the IMU in ``base_footprint`` (m): its centripetal acceleration is −ω²·x.
-    gps_gate, imu_gate, odom_gate
-        Mahalanobis distances beyond which an update is rejected (``inf``: never).
+    gps_gate, imu_gate, accel_gate, odom_gate
+        Mahalanobis distances beyond which an update is rejected (``inf``: never): GPS fixes
+        (multipath jumps), the IMU's heading and yaw rate, its acceleration (knocks on sett).
     gps_reset_after, imu_reset_after
         Consecutive rejected GPS fixes (IMU headings) after which the position (heading)
         covariance is widened to the disagreement so that the filter can accept them again.
@@ -188,23 +206,24 @@ class FilterConfig:
         Use the IMU's acceleration (``False``: only heading and yaw rate).
     """
 
-    process_noise: tuple[float, float, float, float, float, float] = (0.01, 0.01, 0.005, 0.02, 0.5, 2.0)
-    initial_variance: tuple[float, float, float, float, float, float] = (1.0, 1.0, 0.05, 0.01, 0.01, 0.1)
+    process_noise: tuple[float, ...] = (0.002, 0.002, 1e-4, 0.02, 0.5, 2.0, 1e-7)
+    initial_variance: tuple[float, ...] = (1.0, 1.0, 0.05, 0.01, 0.01, 0.1, 0.0012)
     gps_antenna: tuple[float, float] = (0.43, 0.0)
     imu_position: float = 0.43
     gps_gate: float = 4.0
-    imu_gate: float = 5.0
+    imu_gate: float = math.inf
+    accel_gate: float = 4.0
     odom_gate: float = math.inf
     gps_reset_after: int = 15
     imu_reset_after: int = 20
     fuse_accel: bool = True
 
     def __post_init__(self) -> None:
-        if len(self.process_noise) != 6 or any(not (math.isfinite(q) and q >= 0) for q in self.process_noise):
-            raise ParameterError(f"process_noise: six numbers ≥ 0 expected, got {self.process_noise}")
-        if len(self.initial_variance) != 6 or any(not (math.isfinite(q) and q > 0) for q in self.initial_variance):
-            raise ParameterError(f"initial_variance: six numbers > 0 expected, got {self.initial_variance}")
-        for name in ("gps_gate", "imu_gate", "odom_gate"):
+        if len(self.process_noise) != _N or any(not (math.isfinite(q) and q >= 0) for q in self.process_noise):
+            raise ParameterError(f"process_noise: {_N} numbers ≥ 0 expected, got {self.process_noise}")
+        if len(self.initial_variance) != _N or any(not (math.isfinite(q) and q > 0) for q in self.initial_variance):
+            raise ParameterError(f"initial_variance: {_N} numbers > 0 expected, got {self.initial_variance}")
+        for name in ("gps_gate", "imu_gate", "accel_gate", "odom_gate"):
             value = getattr(self, name)
             if not value > 0:
                 raise ParameterError(f"{name}: must be > 0, got {value}")
@@ -258,9 +277,13 @@ class PoseFilter:
     def __init__(self, config: FilterConfig | None = None, *, use_gps: bool = True) -> None:
         self.config = config or FilterConfig()
         self.use_gps = use_gps
-        self.ekf = _ekf_class()(6, 2)
+        self.ekf = _ekf_class()(_N, 2)
         self.t: float | None = None
         self._q = np.asarray(self.config.process_noise, dtype=float)
+        if not use_gps:
+            # Without absolute positions the IMU's heading offset cannot be told from the heading
+            # itself: it stays zero, and the IMU's heading is taken as it is.
+            self._q[_B] = 0.0
         #: Updates accepted and rejected, per kind.
         self.accepted = {"odom": 0, "imu": 0, "gps": 0}
         self.rejected = {"odom": 0, "imu": 0, "gps": 0}
@@ -277,7 +300,7 @@ class PoseFilter:
 
     @property
     def state(self) -> NDArray[np.float64]:
-        """The state vector (a copy, shape (6,))."""
+        """The state vector (a copy, shape (7,))."""
         return np.asarray(self.ekf.x[:, 0], dtype=float).copy()
 
     @property
@@ -293,18 +316,29 @@ class PoseFilter:
         yaw: float,
         position_variance: float | None = None,
         yaw_variance: float | None = None,
+        yaw_from_imu: bool = True,
     ) -> None:
-        """Start at a pose (speeds zero); variances default to the configured initial ones."""
+        """Start at a pose (speeds zero); variances default to the configured initial ones.
+
+        ``yaw_from_imu``: the yaw is the IMU's heading, so it carries the IMU's unknown offset
+        (yaw = z − b: the two start correlated).
+        """
         for name, value in (("t", t), ("x", x), ("y", y), ("yaw", yaw)):
             if not math.isfinite(value):
                 raise ParameterError(f"initialize: {name} must be finite, got {value}")
         var = list(self.config.initial_variance)
+        if not self.use_gps:
+            var[_B] = 1e-12
         if position_variance is not None:
             var[_X] = var[_Y] = position_variance
         if yaw_variance is not None:
             var[_YAW] = yaw_variance
-        self.ekf.x = np.array([[x], [y], [wrap_angle(yaw)], [0.0], [0.0], [0.0]])
-        self.ekf.P = np.diag(var)
+        self.ekf.x = np.array([[x], [y], [wrap_angle(yaw)], [0.0], [0.0], [0.0], [0.0]])
+        p = np.diag(var)
+        if yaw_from_imu:
+            p[_YAW, _YAW] += var[_B]
+            p[_YAW, _B] = p[_B, _YAW] = -var[_B]
+        self.ekf.P = p
         self.t = float(t)
 
     def predict_to(self, t: float) -> None:
@@ -320,7 +354,7 @@ class PoseFilter:
         yaw_mid = yaw + 0.5 * w * dt
         dist = (v + 0.5 * a * dt) * dt
         c, sn = math.cos(yaw_mid), math.sin(yaw_mid)
-        f = np.eye(6)
+        f = np.eye(_N)
         f[_X, _YAW] = -dist * sn
         f[_X, _V] = dt * c
         f[_X, _W] = -dist * sn * 0.5 * dt
@@ -353,18 +387,19 @@ class PoseFilter:
         y = z - hx
         for i in angle_rows:
             y[i, 0] = wrap_angle(y[i, 0])
-        s = h @ ekf.P @ h.T + r
-        try:
-            d2 = float((y.T @ np.linalg.solve(s, y)).item())
-        except np.linalg.LinAlgError:
-            self.rejected[kind] += 1
-            return False
-        distance = math.sqrt(max(d2, 0.0))
-        if kind == "gps":
-            self.last_gps_distance = distance
-        if math.isfinite(gate) and distance > gate:
-            self.rejected[kind] += 1
-            return False
+        if math.isfinite(gate) or kind == "gps":
+            s = h @ ekf.P @ h.T + r
+            try:
+                d2 = float((y.T @ np.linalg.solve(s, y)).item())
+            except np.linalg.LinAlgError:
+                self.rejected[kind] += 1
+                return False
+            distance = math.sqrt(max(d2, 0.0))
+            if kind == "gps":
+                self.last_gps_distance = distance
+            if math.isfinite(gate) and distance > gate:
+                self.rejected[kind] += 1
+                return False
 
         def residual(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
             out = a - b
@@ -380,7 +415,7 @@ class PoseFilter:
     def update_odom(self, m: OdomMeasurement) -> bool:
         """Fuse wheel speed and yaw rate; returns whether the update was accepted."""
         self.predict_to(m.t)
-        h = np.zeros((2, 6))
+        h = np.zeros((2, _N))
         h[0, _V] = 1.0
         h[1, _W] = 1.0
         z = np.array([[m.v], [m.yaw_rate]])
@@ -391,49 +426,105 @@ class PoseFilter:
     def update_imu(self, m: ImuMeasurement) -> bool:
         """Fuse the IMU's yaw, yaw rate and (optionally) acceleration that the sample has.
 
-        Each component is its own update with its own gate: a knock on the accelerometer
-        must not cost the heading. Returns whether any component was accepted.
+        Each component is gated on its own (a knock on the accelerometer must not cost the
+        heading); the accepted ones are fused in one update. Returns whether any was accepted.
         """
-        self.predict_to(m.t)
+        return self.update_motion(None, m)
+
+    def update_motion(self, odom: OdomMeasurement | None, imu: ImuMeasurement | None) -> bool:
+        """Fuse a cycle's odometry and IMU in one update at the later of their times.
+
+        Rows: wheel speed and yaw rate; the IMU's heading (true heading + learnt offset), yaw
+        rate and acceleration, each IMU row gated on its own. One update instead of one per
+        sensor halves the filter's work; velocities measured within the same 50 ms cycle are
+        fused as of the cycle's time.
+        """
+        times = [m.t for m in (odom, imu) if m is not None]
+        if not times:
+            return False
+        self.predict_to(max(times))
+        ekf = self.ekf
+        s = ekf.x[:, 0]
+        p = ekf.P
         gate = self.config.imu_gate
-        accepted = False
-        if m.yaw is not None:
-            h = np.zeros((1, 6))
-            h[0, _YAW] = 1.0
-            hx = np.array([[self.ekf.x[_YAW, 0]]])
+        rows: list[int] = []  # the state each row measures (v, ω, yaw) or -1 (accel)
+        zs: list[float] = []
+        hxs: list[float] = []
+        variances: list[float] = []
+        angle_rows: list[int] = []
+        lever = self.config.imu_position
+        if odom is not None:
+            rows += [_V, _W]
+            zs += [odom.v, odom.yaw_rate]
+            hxs += [s[_V], s[_W]]
+            variances += [max(odom.var_v, 1e-9), max(odom.var_yaw_rate, 1e-9)]
+            self.accepted["odom"] += 1
+        m = imu
+        if m is not None and m.yaw is not None:
+            # the IMU's heading is the true one plus its (slowly learnt) offset
             var = max(m.var_yaw, 1e-12)
-            if self._gated_update("imu", np.array([[m.yaw]]), h, hx, np.array([[var]]), gate, (0,)):
-                accepted = True
+            predicted = s[_YAW] + s[_B]
+            y = wrap_angle(m.yaw - predicted)
+            s_yaw = p[_YAW, _YAW] + 2.0 * p[_YAW, _B] + p[_B, _B] + var
+            if y * y <= gate * gate * s_yaw:
+                angle_rows.append(len(rows))
+                rows.append(_YAW)
+                zs.append(m.yaw)
+                hxs.append(predicted)
+                variances.append(var)
                 self._yaw_rejected_in_row = 0
             else:
+                self.rejected["imu"] += 1
                 self._yaw_rejected_in_row += 1
                 if self._yaw_rejected_in_row >= self.config.imu_reset_after:
                     # The heading has disagreed with the IMU for too long (a magnetic disturbance
                     # that went away, or a wrong start): let the IMU's heading in again.
-                    p = self.ekf.P
                     p[_YAW, :] = p[:, _YAW] = 0.0
-                    p[_YAW, _YAW] = wrap_angle(m.yaw - hx[0, 0]) ** 2 + var
+                    p[_YAW, _YAW] = y * y + var
                     self._yaw_rejected_in_row = 0
                     self.resets += 1
-        if m.yaw_rate is not None:
-            h = np.zeros((1, 6))
-            h[0, _W] = 1.0
-            hx = np.array([[self.ekf.x[_W, 0]]])
-            accepted |= self._gated_update(
-                "imu", np.array([[m.yaw_rate]]), h, hx, np.array([[max(m.var_yaw_rate, 1e-12)]]), gate
-            )
-        if m.accel is not None and self.config.fuse_accel:
+        if m is not None and m.yaw_rate is not None:
+            var = max(m.var_yaw_rate, 1e-12)
+            y = m.yaw_rate - s[_W]
+            if y * y <= gate * gate * (p[_W, _W] + var):
+                rows.append(-2)  # the gyro's yaw rate (a second row on ω)
+                zs.append(m.yaw_rate)
+                hxs.append(s[_W])
+                variances.append(var)
+            else:
+                self.rejected["imu"] += 1
+        if m is not None and m.accel is not None and self.config.fuse_accel:
             # The accelerometer at x_imu feels a − ω²·x_imu along the frame.
-            lever = self.config.imu_position
-            w = self.ekf.x[_W, 0]
-            h = np.zeros((1, 6))
-            h[0, _A] = 1.0
-            h[0, _W] = -2.0 * w * lever
-            hx = np.array([[self.ekf.x[_A, 0] - w * w * lever]])
-            accepted |= self._gated_update(
-                "imu", np.array([[m.accel]]), h, hx, np.array([[max(m.var_accel, 1e-12)]]), gate
-            )
-        return accepted
+            var = max(m.var_accel, 1e-12)
+            w = s[_W]
+            h_w = -2.0 * w * lever
+            predicted = s[_A] - w * w * lever
+            y = m.accel - predicted
+            s_acc = p[_A, _A] + 2.0 * h_w * p[_A, _W] + h_w * h_w * p[_W, _W] + var
+            if y * y <= self.config.accel_gate**2 * s_acc:
+                rows.append(-1)
+                zs.append(m.accel)
+                hxs.append(predicted)
+                variances.append(var)
+            else:
+                self.rejected["imu"] += 1
+        if not rows:
+            return False
+        h = np.zeros((len(rows), _N))
+        for i, state in enumerate(rows):
+            if state == _YAW:
+                h[i, _YAW] = h[i, _B] = 1.0
+            elif state == -2:
+                h[i, _W] = 1.0
+            elif state >= 0:
+                h[i, state] = 1.0
+            else:
+                h[i, _A] = 1.0
+                h[i, _W] = -2.0 * s[_W] * lever
+        z = np.asarray(zs, dtype=float)[:, None]
+        hx = np.asarray(hxs, dtype=float)[:, None]
+        r = np.diag(variances)
+        return self._gated_update("imu" if imu is not None else "odom", z, h, hx, r, math.inf, angle_rows)
 
     def update_gps(self, m: GpsMeasurement) -> bool:
         """Fuse an antenna position (gated); returns whether it was accepted."""
@@ -442,7 +533,7 @@ class PoseFilter:
         s = self.ekf.x[:, 0]
         c, sn = math.cos(s[_YAW]), math.sin(s[_YAW])
         hx = np.array([[s[_X] + lx * c - ly * sn], [s[_Y] + lx * sn + ly * c]])
-        h = np.zeros((2, 6))
+        h = np.zeros((2, _N))
         h[0, _X] = 1.0
         h[1, _Y] = 1.0
         h[0, _YAW] = -lx * sn - ly * c
@@ -493,6 +584,7 @@ class Estimate:
     map_to_odom: tuple[float, float, float]
     gps_accepted: int = 0
     gps_rejected: int = 0
+    heading_bias: float = 0.0  # rad, the IMU heading's offset as learnt
 
     @property
     def position_sigma(self) -> float:
@@ -513,6 +605,7 @@ class Estimate:
             "map_to_odom": list(self.map_to_odom),
             "gps_accepted": self.gps_accepted,
             "gps_rejected": self.gps_rejected,
+            "heading_bias": self.heading_bias,
         }
 
 
@@ -543,14 +636,17 @@ class Localizer:
         (x, y, variance m²) of the start position in the map frame, or ``None``.
     average_imu
         Average the IMU samples of each cycle (see :class:`ImuAverager`); ``False`` fuses each.
+    gps
+        Whether GPS will come (``False``: the map filter is the odom filter with a prior).
     """
 
     config: FilterConfig = field(default_factory=FilterConfig)
     prior: tuple[float, float, float] | None = None
     average_imu: bool = True
+    gps: bool = True
 
     def __post_init__(self) -> None:
-        self.map = PoseFilter(self.config, use_gps=True)
+        self.map = PoseFilter(self.config, use_gps=self.gps)
         self.odom = PoseFilter(self.config, use_gps=False)
         self._pending: list[Measurement] = []
         self._imu = ImuAverager()
@@ -611,9 +707,13 @@ class Localizer:
                 f.update_gps(m)
 
     def step(self, t: float) -> Estimate | None:
-        """Apply what was added, predict to ``t`` and return the estimate (``None`` until started)."""
+        """Apply what was added, predict to ``t`` and return the estimate (``None`` until started).
+
+        With ``average_imu`` the cycle's IMU samples are averaged into one measurement at ``t``;
+        every other measurement is fused at its own time, in time order.
+        """
         if self.average_imu:
-            imu = self._imu.flush()
+            imu = self._imu.flush(at=t)
             if imu is not None:
                 self._pending.append(imu)
         pending, self._pending = self._pending, []
@@ -626,7 +726,7 @@ class Localizer:
             if f.initialized:
                 f.predict_to(t)
         s = self.map.state
-        o = self.odom.state if self.odom.initialized else np.zeros(6)
+        o = self.odom.state if self.odom.initialized else np.zeros(_N)
         p = self.map.covariance
         cov = tuple(tuple(float(p[i, j]) for j in range(3)) for i in range(3))
         est = Estimate(
@@ -642,6 +742,7 @@ class Localizer:
             map_to_odom=_compose_map_to_odom(s[:3], o[:3]),
             gps_accepted=self.map.accepted["gps"],
             gps_rejected=self.map.rejected["gps"],
+            heading_bias=float(s[_B]),
         )
         self.last = est
         return est

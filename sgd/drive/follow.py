@@ -1,7 +1,8 @@
 """Following the route: densified waypoints and a regulated pure-pursuit controller (level 9).
 
-The route's waypoints are joined by straight lines and densified to spacing ``a`` (SPEC §9,
-thesis eq. 8.12: n = √(Δx² + Δy²)/a points per leg). :class:`PathFollower` then drives the
+The route's waypoints are joined by straight lines, corners sharper than 45° are rounded to
+an arc of 0.6 m (:func:`round_corners`), the polyline is densified to spacing ``a`` (SPEC §9,
+thesis eq. 8.12: n = √(Δx² + Δy²)/a points per leg) and smoothed over 1.5 m (:func:`smooth_path`). :class:`PathFollower` then drives the
 rear axle midpoint along that polyline with pure pursuit — steer on the circle through the
 point one lookahead distance ahead — regulated as Nav2's controller of that name does:
 
@@ -30,7 +31,7 @@ from numpy.typing import NDArray
 from ..errors import ParameterError
 from .ekf import wrap_angle
 
-__all__ = ["FollowCommand", "FollowerConfig", "PathFollower", "densify"]
+__all__ = ["FollowCommand", "FollowerConfig", "PathFollower", "densify", "round_corners", "smooth_path"]
 
 
 def densify(points: NDArray[np.float64], spacing: float) -> NDArray[np.float64]:
@@ -62,13 +63,76 @@ def densify(points: NDArray[np.float64], spacing: float) -> NDArray[np.float64]:
     return np.asarray(out, dtype=float)
 
 
+def round_corners(points: NDArray[np.float64], *, radius: float, min_turn_deg: float = 45.0) -> NDArray[np.float64]:
+    """The polyline with its sharp corners (turning more than ``min_turn_deg``) rounded off.
+
+    A corner becomes an arc of ``radius`` tangent to both legs (shrunk where a leg is too short
+    for it), drawn with points every 10°. A robot 0.76 m wide cannot follow a corner drawn as
+    a point — least of all the apex of a pedestrian area's outline between two walls — and a
+    pure-pursuit controller cuts it anyway; rounding it first keeps the path where the robot
+    really goes.
+    """
+    pts = np.asarray(points, dtype=float)
+    if len(pts) < 3 or radius <= 0:
+        return pts
+    out = [pts[0]]
+    for i in range(1, len(pts) - 1):
+        a, b, c = pts[i - 1], pts[i], pts[i + 1]
+        u, w = b - a, c - b
+        lu, lw = float(np.hypot(*u)), float(np.hypot(*w))
+        if lu < 1e-6 or lw < 1e-6:
+            out.append(b)
+            continue
+        u, w = u / lu, w / lw
+        turn = math.atan2(u[0] * w[1] - u[1] * w[0], float(u @ w))
+        if abs(turn) < math.radians(min_turn_deg) or abs(turn) > math.radians(175.0):
+            out.append(b)
+            continue
+        tangent = radius * math.tan(abs(turn) / 2.0)
+        limit = 0.45 * min(lu, lw)
+        r = radius if tangent <= limit else limit / math.tan(abs(turn) / 2.0)
+        tangent = min(tangent, limit)
+        start = b - u * tangent
+        normal = np.array([-u[1], u[0]]) * math.copysign(1.0, turn)
+        centre = start + normal * r
+        a0 = math.atan2(*(start - centre)[::-1])
+        n = max(2, math.ceil(abs(math.degrees(turn)) / 10.0))
+        for k in range(n + 1):
+            ang = a0 + turn * k / n
+            out.append(centre + r * np.array([math.cos(ang), math.sin(ang)]))
+    out.append(pts[-1])
+    return np.asarray(out, dtype=float)
+
+
+def smooth_path(points: NDArray[np.float64], *, window: float, spacing: float) -> NDArray[np.float64]:
+    """A densified polyline smoothed by a moving average over ``window`` metres (ends kept).
+
+    Straight stretches stay as they are; a zig-zag shorter than the window — a lane change, a
+    route that runs into the corner of a pedestrian area and out again — is ironed out, and a
+    corner is cut by a few decimetres, as a walker would.
+    """
+    pts = np.asarray(points, dtype=float)
+    half = int(round(window / (2.0 * spacing)))
+    if half < 1 or len(pts) < 2 * half + 3:
+        return pts
+    kernel = np.ones(2 * half + 1) / (2 * half + 1)
+    padded = np.vstack([np.repeat(pts[:1], half, axis=0), pts, np.repeat(pts[-1:], half, axis=0)])
+    out = np.column_stack([np.convolve(padded[:, 0], kernel, mode="valid"), np.convolve(padded[:, 1], kernel, mode="valid")])
+    # fade the smoothing in and out over the window at both ends: the start and the goal stay put
+    ramp = np.clip(np.minimum(np.arange(len(pts)), np.arange(len(pts))[::-1]) / half, 0.0, 1.0)[:, None]
+    return pts + ramp * (out - pts)
+
+
 @dataclass(frozen=True, slots=True)
 class FollowerConfig:
     """Tuning of the path follower (see the module docstring)."""
 
     spacing: float = 0.25  # m, a
+    corner_radius: float = 0.6  # m of the arc that replaces a corner sharper than corner_turn
+    corner_turn: float = 45.0  # degrees
+    smooth_window: float = 1.5  # m of the moving average over the densified path (0: none)
     lookahead_time: float = 1.2  # s
-    lookahead_min: float = 0.6  # m
+    lookahead_min: float = 1.0  # m
     lookahead_max: float = 1.4  # m
     regulate_radius: float = 1.5  # m: steer on tighter circles than this only slowly
     max_lateral_accel: float = 0.35  # m/s², in the bends ahead
@@ -76,9 +140,13 @@ class FollowerConfig:
     min_speed: float = 0.15  # m/s: the slowest the regulation goes while driving
     goal_tolerance: float = 0.30  # m
     goal_decel: float = 0.3  # m/s² of the braking ramp before the goal
-    rotate_angle: float = 60.0  # degrees: turn on the spot beyond this
+    rotate_angle: float = 75.0  # degrees: turn on the spot beyond this
     rotate_speed: float = 0.5  # rad/s on the spot
     rotate_gain: float = 1.5  # rad/s per rad of heading error on the spot
+    max_offset: float = 0.6  # m the robot may leave the path sideways to pass an object
+    offset_clearance: float = 0.46  # m from the robot's middle to anything it passes
+    offset_window: float = 6.0  # m of path ahead whose objects the offset considers
+    offset_rate: float = 0.3  # m of offset change per metre driven
 
     def __post_init__(self) -> None:
         for name in (
@@ -93,12 +161,17 @@ class FollowerConfig:
             "goal_decel",
             "rotate_speed",
             "rotate_gain",
+            "offset_clearance",
+            "offset_window",
+            "offset_rate",
         ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ParameterError(f"follower.{name}: must be > 0, got {value}")
         if self.lookahead_max < self.lookahead_min:
             raise ParameterError("follower.lookahead_max: must be ≥ lookahead_min")
+        if not (math.isfinite(self.max_offset) and self.max_offset >= 0):
+            raise ParameterError(f"follower.max_offset: must be ≥ 0, got {self.max_offset}")
         if not 0 < self.rotate_angle < 180:
             raise ParameterError(f"follower.rotate_angle: must lie in (0, 180) degrees, got {self.rotate_angle}")
 
@@ -143,7 +216,8 @@ class PathFollower:
         self.config = cfg = config or FollowerConfig()
         if not (math.isfinite(speed_limit) and speed_limit > 0):
             raise ParameterError(f"speed_limit: must be > 0 m/s, got {speed_limit}")
-        self.path = densify(path, cfg.spacing)
+        dense = densify(round_corners(path, radius=cfg.corner_radius, min_turn_deg=cfg.corner_turn), cfg.spacing)
+        self.path = smooth_path(dense, window=cfg.smooth_window, spacing=cfg.spacing) if cfg.smooth_window > 0 else dense
         if len(self.path) < 2:
             # a route of one point: the goal is where we are
             self.path = np.vstack([self.path, self.path + 1e-3])
@@ -161,6 +235,11 @@ class PathFollower:
         self._v = 0.0  # last commanded speed (for the acceleration limit)
         self._rotating = False
         self.arrived = False
+        #: m to the left of the path the robot aims at now (to pass an object), and the goal of it
+        self.offset = 0.0
+        self.offset_target = 0.0
+        normal = np.column_stack([-self._seg_dir[:, 1], self._seg_dir[:, 0]])
+        self._normal = np.vstack([normal, normal[-1:]])
 
     def _bend_curvature(self) -> NDArray[np.float64]:
         """|curvature| (1/m) at each path point: heading change over the neighbouring lengths."""
@@ -178,13 +257,73 @@ class PathFollower:
         kappa = turn / span
         return kappa
 
-    def point_at(self, s: float) -> NDArray[np.float64]:
-        """The path point ``s`` metres from the start (clamped to the ends)."""
+    def point_at(self, s: float, *, offset: float = 0.0) -> NDArray[np.float64]:
+        """The path point ``s`` metres from the start (clamped to the ends), ``offset`` m to its left."""
         s = min(max(s, 0.0), self.length)
         k = int(np.clip(np.searchsorted(self.cum, s, side="right") - 1, 0, len(self.path) - 2))
         leg = self.cum[k + 1] - self.cum[k]
         f = 0.0 if leg <= 0 else (s - self.cum[k]) / leg
-        return self.path[k] + f * (self.path[k + 1] - self.path[k])
+        point = self.path[k] + f * (self.path[k + 1] - self.path[k])
+        return point + offset * self._normal[k] if offset else point
+
+    def keep_clear(self, points: NDArray[np.float64]) -> float:
+        """Choose the sideways offset that passes the objects at ``points`` (n × 2, map frame).
+
+        The points (the lidar's, within a few metres) are put in path coordinates — distance
+        along the path and offset from it — and of the offsets within ``max_offset`` that keep
+        ``offset_clearance`` from every point of the next ``offset_window`` metres, the one
+        nearest to the path (and to the current one) is the new goal; when none does, the one
+        with the most room (the lidar layer stops the robot if that is not enough). Both the
+        points and the robot are in the estimate's frame, so an error of the localisation
+        shifts them together and the choice stays right. Returns the offset goal (m, left +).
+        """
+        cfg = self.config
+        if cfg.max_offset <= 0 or len(points) == 0:
+            self.offset_target = 0.0
+            return 0.0
+        s0 = self.progress
+        k0 = int(np.clip(np.searchsorted(self.cum, s0 - 0.5, side="right") - 1, 0, len(self.path) - 2))
+        k1 = int(min(np.searchsorted(self.cum, s0 + cfg.offset_window + 0.5, side="right"), len(self.path) - 1))
+        # the window's path in legs of about 1 m (the offset is chosen in 5 cm steps: plenty)
+        idx = np.unique(np.concatenate([np.arange(k0, k1, 4), [k1]]))
+        if len(idx) < 2:
+            return self.offset_target
+        nodes = self.path[idx]
+        seg = np.diff(nodes, axis=0)
+        legs = np.hypot(seg[:, 0], seg[:, 1])
+        d = seg / np.maximum(legs, 1e-9)[:, None]
+        a = nodes[:-1]
+        cum0 = self.cum[idx[:-1]]
+        # only points that can matter: near the window's stretch of path
+        centre = nodes[len(nodes) // 2]
+        reach = 0.5 * float(self.cum[idx[-1]] - self.cum[idx[0]]) + cfg.max_offset + cfg.offset_clearance
+        points = points[np.hypot(points[:, 0] - centre[0], points[:, 1] - centre[1]) <= reach]
+        if len(points) == 0:
+            self.offset_target = 0.0
+            return 0.0
+        rel = points[:, None, :] - a[None, :, :]  # points × segments × 2
+        t = np.clip(np.einsum("psk,sk->ps", rel, d), 0.0, legs[None, :])
+        foot = a[None, :, :] + t[..., None] * d[None, :, :]
+        dist = np.hypot(*(points[:, None, :] - foot).transpose(2, 0, 1))
+        j = np.argmin(dist, axis=1)
+        rows = np.arange(len(points))
+        along = cum0[j] + t[rows, j]
+        cross = d[j, 0] * rel[rows, j, 1] - d[j, 1] * rel[rows, j, 0]
+        near = (along >= s0) & (along <= s0 + cfg.offset_window) & (np.abs(cross) <= cfg.max_offset + cfg.offset_clearance)
+        if not near.any():
+            self.offset_target = 0.0
+            return 0.0
+        c = cross[near]
+        candidates = np.linspace(-cfg.max_offset, cfg.max_offset, int(round(2 * cfg.max_offset / 0.05)) + 1)
+        room = np.abs(c[None, :] - candidates[:, None]).min(axis=1)
+        ok = room >= cfg.offset_clearance
+        cost = np.abs(candidates) + 0.5 * np.abs(candidates - self.offset_target)
+        if ok.any():
+            choice = float(candidates[ok][np.argmin(cost[ok])])
+        else:
+            choice = float(candidates[np.argmax(room - 1e-3 * cost)])
+        self.offset_target = choice
+        return choice
 
     def _project(self, x: float, y: float) -> tuple[float, float, int]:
         """(progress, signed cross-track, segment) of the nearest point in a window ahead."""
@@ -221,7 +360,10 @@ class PathFollower:
             self._v = 0.0
             return FollowCommand(0.0, 0.0, 0.0, self.progress, remaining, cross, heading_error, False, True)
         lookahead = min(max(cfg.lookahead_time * max(self._v, 0.3), cfg.lookahead_min), cfg.lookahead_max)
-        target = self.point_at(self.progress + lookahead)
+        # the offset follows its goal at a limited rate per metre driven (no swerving)
+        step = cfg.offset_rate * max(self._v, 0.2) * dt
+        self.offset += max(-step, min(step, self.offset_target - self.offset))
+        target = self.point_at(self.progress + lookahead, offset=self.offset)
         if remaining < lookahead:
             target = goal  # aim at the goal itself
         dx, dy = target[0] - x, target[1] - y
@@ -256,6 +398,13 @@ class PathFollower:
             v = abs(w / curvature)
         self._v = v
         return FollowCommand(v, w, curvature, self.progress, remaining, cross, heading_error, False, False)
+
+    def curvature_towards(self, x: float, y: float, yaw: float, lookahead: float) -> float:
+        """The pure-pursuit curvature (1/m) to the path point ``lookahead`` metres ahead (with the offset)."""
+        target = self.point_at(self.progress + lookahead, offset=self.offset)
+        dx, dy = target[0] - x, target[1] - y
+        ld = max(math.hypot(dx, dy), 1e-6)
+        return 2.0 * math.sin(wrap_angle(math.atan2(dy, dx) - yaw)) / ld
 
     def observe_speed(self, v: float) -> None:
         """The speed the robot was really allowed (after the safety layers): the ramp starts from it."""

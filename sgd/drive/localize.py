@@ -152,7 +152,12 @@ def localize_log(
     )
     # Without GPS the map frame is the odom frame: start exactly at the origin (robot_localization
     # starts there with a 1e-9 covariance).
-    localizer = Localizer(cfg, prior=None if frame is not None else (0.0, 0.0, 1e-9), average_imu=average_imu)
+    localizer = Localizer(
+        cfg,
+        prior=None if frame is not None else (0.0, 0.0, 1e-9),
+        average_imu=average_imu,
+        gps=gps_topic is not None,
+    )
     converter = MeasurementConverter(
         frame or LocalFrame(0.0, 0.0),
         robot,

@@ -10,7 +10,9 @@ simulator) and ``sgd drive --localize-only`` (records of an sgd log or an import
   removed through the pitch (BNO055 euler angles: pitch nose-up positive);
 - **GPS fixes** → the antenna's position in the local frame; the variance is the receiver's
   own (GST) where it sends one, else the robot file's ``covariance.gps_variance`` scaled by
-  HDOP²; an RTK float solution is never trusted below ``float_sigma``.
+  HDOP²; an RTK float solution is never trusted below ``float_sigma`` × HDOP; and because a
+  receiver's errors last for many fixes, the variance is inflated by the number of fixes one
+  error lasts (the robot file's ``gps_correlation_time``, see :meth:`MeasurementConverter.gps_variances`).
 
 Variances of the IMU are the robot file's standing-still values × ``motion_factor`` (thesis
 eq. 8.10), of the odometry its ``odom_vx``/``odom_vyaw``.
@@ -48,7 +50,10 @@ class SensorNoise:
     imu_accel: float
     odom_v: float
     odom_yaw_rate: float
-    float_sigma: float = 0.3  # m: an RTK float solution is never better than this
+    float_sigma: float = 0.3  # m: an RTK float solution is never better than this (× HDOP)
+    gps_correlation: float = 30.0  # s: correlation time of a standalone receiver's errors
+    float_correlation: float = 20.0  # s: of an RTK float solution's
+    fixed_correlation: float = 0.0  # s: an RTK fixed solution's errors are white
 
     @classmethod
     def from_robot(cls, robot: Robot) -> SensorNoise:
@@ -60,6 +65,7 @@ class SensorNoise:
             imu_accel=c.imu_accel_x * c.motion_factor,
             odom_v=c.odom_vx,
             odom_yaw_rate=c.odom_vyaw,
+            gps_correlation=c.gps_correlation_time if c.gps_correlation_time is not None else 30.0,
         )
 
 
@@ -101,6 +107,8 @@ class MeasurementConverter:
         self.declination = math.radians(declination_deg)
         self._command = WheelCommand(0, 0)
         self._gst: tuple[float, float, float] | None = None  # (t, σ lat, σ lon)
+        self._last_fix_t: float | None = None
+        self._fix_dt = 0.2  # s between fixes (running mean)
 
     def note_command(self, cmd: WheelCommand) -> None:
         """The command the controller follows now (gives the wheels' directions)."""
@@ -143,16 +151,34 @@ class MeasurementConverter:
         return GpsMeasurement(t, float(x), float(y), ve, vn, fix.status)
 
     def gps_variances(self, quality: int | None, hdop: float | None, t: float) -> tuple[float, float]:
-        """(var east, var north) of a fix: the receiver's GST of this epoch, else the robot file's × HDOP²."""
+        """(var east, var north) the filter gives a fix (see the module docstring).
+
+        The receiver's GST of this epoch, else the robot file's variance × HDOP²; an RTK float
+        solution at least (``float_sigma`` × HDOP)². A receiver's errors are correlated over
+        many fixes (slowly wandering biases, multipath that stays while the robot is near the
+        building); a filter that took each fix as independent would follow the bias within a
+        few seconds. So the variance is multiplied by 1 + 2τ/Δt, the number of fixes one
+        error lasts (τ the correlation time, Δt the interval between fixes) — the standard
+        way to fuse correlated noise with a Kalman filter without modelling it as a state.
+        """
+        n = self.noise
         if self._gst is not None and abs(t - self._gst[0]) < 0.5:
             ve, vn = self._gst[2] ** 2, self._gst[1] ** 2
         else:
             scale = max(hdop or 1.0, 1.0) ** 2
-            ve = vn = self.noise.gps * scale
-        if quality == 5:  # RTK float: decimetres, whatever the receiver claims
-            floor = self.noise.float_sigma**2
+            ve = vn = n.gps * scale
+        tau = n.gps_correlation
+        if quality == 4:
+            tau = n.fixed_correlation
+        elif quality == 5:  # RTK float: decimetres at best, metres with a poor geometry, whatever GST claims
+            floor = (n.float_sigma * max(hdop or 1.0, 1.0)) ** 2
             ve, vn = max(ve, floor), max(vn, floor)
-        return ve, vn
+            tau = n.float_correlation
+        if self._last_fix_t is not None and t > self._last_fix_t:
+            self._fix_dt += 0.1 * (min(t - self._last_fix_t, 5.0) - self._fix_dt)
+        self._last_fix_t = t
+        k = 1.0 + 2.0 * tau / max(self._fix_dt, 0.05)
+        return ve * k, vn * k
 
     # -- log records (``sgd drive --localize-only``) ---------------------------------------------
 

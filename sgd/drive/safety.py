@@ -28,8 +28,8 @@ level  layer                       rule
 
 **The beam rule (S-4).** The TiM571 samples every Δφ = 0.3333° = 5.818 mrad. An object of
 width w at range r spans w / r radians, so at least ⌊w / (r·Δφ)⌋ beams hit it: for w = 50 mm
-that is 0.86 beams at 10 m (hit with probability 0.86 per scan, a single beam when hit), 1 at
-8.6 m, 2 at 4.3 m, 4 at 2.1 m, 6 at 1.4 m, 8 at 1.0 m. A cluster of consecutive beams (ranges
+that is 0.86 beams at 10 m (hit with probability 0.86 per scan, a single beam when hit), at
+least 1 within 8.59 m, 2 within 4.30 m, 4 within 2.15 m, 6 within 1.43 m, 8 within 1.07 m. A cluster of consecutive beams (ranges
 within ``cluster_gap``) counts as an object when it has at least max(1, ⌊w / (r·Δφ)⌋) beams —
 never more than a 50 mm object must produce at its range, so none is missed, while a lone
 spurious return closer than 4.3 m (where a real 50 mm object gives two or more) is ignored.
@@ -37,8 +37,10 @@ An object must also be seen in two consecutive scans (the distance used is the l
 last two), which costs 67 ms at 15 Hz.
 
 **The corridor.** The lidar's points are expressed along the circle the robot is steering
-(the follower's curvature): distance along it and offset from it; a point within half the
-robot's width plus ``corridor_margin`` of the circle is in the way. This does not depend on
+(the follower's curvature): distance along it and distance from its centre; a point is in
+the way when it lies in the band the body sweeps — from the inner wheel track to the circle
+of the outer front corner — widened by a margin that grows with speed from ``min_margin``
+(5 cm, passing a gate at a creep) to ``corridor_margin`` (12 cm at walking pace). This does not depend on
 the localisation (an error of the map position cannot hide an obstacle in front of the
 robot), and it bends with the path. Turning on the spot is allowed only while nothing is
 within the circle the robot's front corners sweep (plus ``sweep_margin``).
@@ -99,7 +101,8 @@ class SafetyConfig:
     resume_clear: float = 1.0  # s the way must stay clear before the robot resumes
     creep: float = 0.30  # of the reference speed: the slowest approach speed before the braking curve
     reaction_time: float = 0.40  # s from a scan to the wheels slowing (cycle + scan + motor lag)
-    corridor_margin: float = 0.12  # m beyond half the robot's width
+    corridor_margin: float = 0.12  # m beyond half the robot's width, at the reference speed
+    min_margin: float = 0.05  # m beyond it at a walk's slowest (passing a gate, a bollard)
     sweep_margin: float = 0.10  # m beyond the front corners' circle when turning on the spot
     cluster_gap: float = 0.15  # m of range jump that separates two objects
     max_range: float = 25.0  # m, the TiM571's
@@ -120,7 +123,7 @@ class SafetyConfig:
             value = getattr(self, f)
             if not (math.isfinite(value) and value > 0):
                 raise ParameterError(f"safety.{f}: must be > 0, got {value}")
-        for f in ("stop_margin", "resume_margin", "corridor_margin", "sweep_margin"):
+        for f in ("stop_margin", "resume_margin", "corridor_margin", "min_margin", "sweep_margin"):
             value = getattr(self, f)
             if not (math.isfinite(value) and value >= 0):
                 raise ParameterError(f"safety.{f}: must be ≥ 0, got {value}")
@@ -268,9 +271,12 @@ class LidarLayer:
         self.config = config or SafetyConfig()
         g, lim = robot.geometry, robot.limits
         self.mount = (g.lidar.x, g.lidar.y)
-        self.half_width = g.width / 2.0 + self.config.corridor_margin
-        front = g.length - g.rear_overhang
-        self.sweep_radius = math.hypot(front, g.width / 2.0) + self.config.sweep_margin
+        self.body_half_width = g.width / 2.0
+        self.front = g.length - g.rear_overhang
+        #: m beyond the body the corridor reaches now (``corridor_margin`` at the reference speed,
+        #: ``min_margin`` standing; set by each verdict from the speed proposed)
+        self.margin = self.config.corridor_margin
+        self.sweep_radius = math.hypot(self.front, g.width / 2.0) + self.config.sweep_margin
         self.stop_distance = lim.safety_distance + self.config.stop_margin
         self.slow_distance = lim.slow_down_distance
         self.min_obstacle = lim.min_obstacle
@@ -287,6 +293,12 @@ class LidarLayer:
         self._clear_since: float | None = None
         self._curvature = 0.0
         self._sweep = False
+        self._echoes: tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] = (
+            np.zeros(0, dtype=np.int64),
+            np.zeros(0),
+            np.zeros(0),
+            np.zeros(0),
+        )
         #: The object the last verdict was about (None: the way is clear).
         self.obstacle: Obstacle | None = None
         self.scans = 0
@@ -316,6 +328,10 @@ class LidarLayer:
         self._scan_t = t
         self.watch.seen(t)
         self.scans += 1
+        # the echoes, once per scan: beam index, range, position in base_footprint
+        beam = np.nonzero((ranges > 0.05) & (ranges <= self.slow_distance + 4.0))[0]
+        rr = ranges[beam]
+        self._echoes = (beam, rr, self.mount[0] + rr * self._cos[beam], self.mount[1] + rr * self._sin[beam])
         # Each scan is judged once, in the corridor of the latest command's circle.
         self._previous, self._current = self._current, self._nearest(self._curvature)
         self._sweep = self._sweep_clear()
@@ -324,34 +340,34 @@ class LidarLayer:
 
     def _nearest(self, curvature: float) -> Obstacle | None:
         """The nearest object in the corridor of the circle with ``curvature`` (1/m) in this scan."""
-        r = self._ranges
-        valid = r > 0.05
-        if not valid.any():
+        beam, r, px, py = self._echoes
+        if beam.size == 0:
             return None
-        px = self.mount[0] + r * self._cos
-        py = self.mount[1] + r * self._sin
+        half = self.body_half_width + self.margin
         if abs(curvature) < 1e-4:
             along = px
-            offset = np.abs(py)
-            ahead = along >= 0.0
+            inside = (np.abs(py) <= half) & (along >= 0.0)
         else:
             radius = 1.0 / curvature
+            r_abs = abs(radius)
             # distance from the circle's centre (0, R), and the angle swept from the robot
             dy = py - radius
             rho = np.hypot(px, dy)
             theta = np.arctan2(px, -dy * math.copysign(1.0, radius))
-            along = abs(radius) * theta
-            offset = np.abs(rho - abs(radius))
-            ahead = (theta >= 0.0) & (theta <= math.pi)
+            along = r_abs * theta
+            # the band the body sweeps: the inner side's wheel track, the outer front corner's circle
+            inner = r_abs - half
+            outer = math.hypot(r_abs + self.body_half_width, self.front) + self.margin
+            inside = (rho >= inner) & (rho <= outer) & (theta >= 0.0) & (theta <= math.pi)
         distance = along - self.mount[0]
-        inside = valid & ahead & (offset <= self.half_width) & (distance <= self.slow_distance + 2.0)
-        idx = np.nonzero(inside)[0]
-        if idx.size == 0:
+        sel = np.nonzero(inside & (distance <= self.slow_distance + 2.0))[0]
+        if sel.size == 0:
             return None
+        idx = beam[sel]
         # clusters: runs of consecutive beams whose ranges do not jump
-        breaks = np.nonzero((np.diff(idx) > 1) | (np.abs(np.diff(r[idx])) > self.config.cluster_gap))[0] + 1
+        breaks = np.nonzero((np.diff(idx) > 1) | (np.abs(np.diff(r[sel])) > self.config.cluster_gap))[0] + 1
         best: Obstacle | None = None
-        for run in np.split(idx, breaks):
+        for run in np.split(sel, breaks):
             rmin = float(r[run].min())
             if len(run) < min_beams(rmin, width=self.min_obstacle, step_rad=self.step_rad):
                 continue
@@ -360,6 +376,17 @@ class LidarLayer:
             if best is None or d < best.distance:
                 best = Obstacle(d, (float(px[j]), float(py[j])), len(run), rmin, self._scan_t)
         return best
+
+    def distance_on(self, curvature: float) -> float:
+        """m from the lidar to the nearest object on the circle of ``curvature`` in the last scan (inf: none)."""
+        found = self._nearest(curvature)
+        return found.distance if found is not None else _INF
+
+    def points(self, max_range: float = 6.0) -> NDArray[np.float64]:
+        """The last scan's echoes within ``max_range`` as (x, y) in base_footprint (m)."""
+        r = self._ranges
+        valid = (r > 0.05) & (r <= max_range)
+        return np.column_stack([self.mount[0] + r[valid] * self._cos[valid], self.mount[1] + r[valid] * self._sin[valid]])
 
     def _sweep_clear(self) -> bool:
         r = self._ranges
@@ -383,11 +410,20 @@ class LidarLayer:
         brake = a * (-tr + math.sqrt(tr * tr + 2.0 * avail / a))
         return min(ramp, brake)
 
-    def verdict(self, now: float, *, curvature: float = 0.0, v_ref: float = 1.0, rotating: bool = False) -> Verdict:
+    def set_motion(self, curvature: float, v: float, v_ref: float) -> None:
+        """The circle and speed the robot is about to drive: the corridor the next scans are judged in."""
+        self._curvature = curvature
+        cfg = self.config
+        share = min(max(v / v_ref, 0.0), 1.0) if v_ref > 0 else 1.0
+        self.margin = cfg.min_margin + (cfg.corridor_margin - cfg.min_margin) * share
+
+    def verdict(
+        self, now: float, *, curvature: float = 0.0, v_ref: float = 1.0, rotating: bool = False, v: float | None = None
+    ) -> Verdict:
         if not self.watch.fresh(now):
             self.obstacle = None
             return _stale(2, self.name, "lidar", self.watch.age(now))
-        self._curvature = 0.0 if rotating else curvature
+        self.set_motion(0.0 if rotating else curvature, v_ref if v is None else v, v_ref)
         rotate = self._sweep
         current, previous = self._current, self._previous
         # seen in two consecutive scans: the farther of the two sightings counts
@@ -420,6 +456,11 @@ class LidarLayer:
         if math.isfinite(cap):
             return Verdict(2, self.name, speed_cap=cap, rotate=rotate, reason=f"obstacle at {d:.2f} m")
         return Verdict(2, self.name, rotate=rotate)
+
+    @property
+    def rotation_clear(self) -> bool:
+        """Whether the last scan left the front's turning circle free."""
+        return self._sweep
 
     @property
     def blocked(self) -> bool:
@@ -503,6 +544,10 @@ class SubsumptionManager:
         out_v, out_w = v, yaw_rate
         active, reason = 9, ""
         for verdict in ordered:
+            # a level that forbids the motion outright outranks one that only slows it
+            if (rotating and not verdict.rotate) or (v > 0 and verdict.speed_cap <= 0.0):
+                return Decision(0.0, 0.0, verdict.level, verdict.reason, ordered)
+        for verdict in ordered:
             before = (out_v, out_w)
             if verdict.factor < 1.0:
                 out_v *= verdict.factor
@@ -510,8 +555,6 @@ class SubsumptionManager:
             if out_v > verdict.speed_cap:
                 scale = verdict.speed_cap / out_v if out_v > 0 else 0.0
                 out_v, out_w = verdict.speed_cap, out_w * scale
-            if rotating and not verdict.rotate:
-                out_w = 0.0
             if (out_v, out_w) != before and active == 9:
                 active, reason = verdict.level, verdict.reason
         return Decision(out_v, out_w, active, reason, ordered)

@@ -1,0 +1,209 @@
+"""``sgd drive``: localise, follow the route and keep the user safe — the robot, or the simulator."""
+
+from __future__ import annotations
+
+import math
+import signal
+import threading
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import typer
+
+from .common import OutputOption, emit_bytes, emit_json, emit_text, message
+
+DriveFormat = Literal["text", "json"]
+TrackFormat = Literal["csv", "geojson"]
+
+
+def _stop_on_signals() -> threading.Event:
+    """SIGINT/SIGTERM stop the drive: the wheels stop, the log is closed."""
+    stop = threading.Event()
+
+    def handler(signum: int, frame: object) -> None:
+        stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, handler)
+    return stop
+
+
+def drive(
+    to: Annotated[
+        str | None, typer.Option("--to", help="Destination: an address or lat,lon.", metavar="DEST")
+    ] = None,
+    start: Annotated[
+        str | None,
+        typer.Option(
+            "--from", help="Where the robot stands: lat,lon (or an address with a local map). Default: GPS.", metavar="START"
+        ),
+    ] = None,
+    server: Annotated[
+        str | None, typer.Option("--server", help="Routes and obstacles from 'sgd serve' at HOST:PORT.", metavar="HOST:PORT")
+    ] = None,
+    map: Annotated[
+        Path | None,
+        typer.Option("--map", help="Route on this map (.npz, .nav, augmented .osm; default: the embedded park).", metavar="MAP"),
+    ] = None,
+    token: Annotated[
+        str | None, typer.Option("--token", envvar="SGD_TOKEN", help="The map server's token.", metavar="SECRET")
+    ] = None,
+    profile: Annotated[
+        str | None, typer.Option("--profile", help="The user profile (its walking speed is the limit).", metavar="NAME")
+    ] = None,
+    robot_file: Annotated[
+        Path | None, typer.Option("--robot", help="The robot parameter file (default: the thesis's robot).", metavar="robot.yaml")
+    ] = None,
+    gps: Annotated[str | None, typer.Option("--gps", help="GPS serial port.", metavar="PORT")] = None,
+    feather: Annotated[str | None, typer.Option("--feather", help="Feather M0 port (IMU, user laser).", metavar="PORT")] = None,
+    touch: Annotated[str | None, typer.Option("--touch", help="Touch strips port.", metavar="PORT")] = None,
+    motor: Annotated[str | None, typer.Option("--motor", help="Motor controller port.", metavar="PORT")] = None,
+    lidar: Annotated[str | None, typer.Option("--lidar", help="TiM571 address.", metavar="HOST:2112")] = None,
+    sim: Annotated[bool, typer.Option("--sim", help="Drive the simulator (its devices on ptys and TCP, real time).")] = False,
+    fast: Annotated[
+        bool, typer.Option("--fast", help="With --sim: the in-process simulator, as fast as the machine goes.")
+    ] = False,
+    scenario: Annotated[
+        Path | None, typer.Option("--scenario", help="Simulator scenario (YAML).", metavar="FILE")
+    ] = None,
+    gnss: Annotated[
+        str | None, typer.Option("--gnss", help="Simulated receiver: ublox6 or rtk.", metavar="ublox6|rtk")
+    ] = None,
+    seed: Annotated[int | None, typer.Option("--seed", help="Override the scenario's seed.")] = None,
+    max_time: Annotated[
+        float | None, typer.Option("--max-time", help="Stop after this many seconds (default: twice the walking time).", min=0)
+    ] = None,
+    log: Annotated[Path | None, typer.Option("--log", help="Log everything to this sgd log.", metavar="OUT.mcap")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing log.")] = False,
+    speak: Annotated[bool, typer.Option("--speak", help="Speak the announcements (espeak-ng, when installed).")] = False,
+    localize_only: Annotated[
+        Path | None,
+        typer.Option("--localize-only", help="Only run the localisation over a recorded or imported log.", metavar="LOG"),
+    ] = None,
+    format: Annotated[
+        str | None, typer.Option("--format", help="text or json (a drive); csv or geojson (--localize-only).")
+    ] = None,
+    output: OutputOption = "-",
+) -> None:
+    """Drive the robot to DEST: localise (GPS, IMU, odometry), follow the route, keep the user safe.
+
+    Real robot: sgd drive --to "Berliner Tor 21" --gps /dev/ttyUSB0 --feather /dev/ttyACM0
+    --touch /dev/ttyUSB1 --motor /dev/ttyACM1 --lidar 192.168.0.1:2112.
+    Simulator: sgd drive --sim --to "Berliner Tor 21" --from 53.5537574,10.0240248 --gnss rtk.
+    Localisation only: sgd drive --localize-only drive.mcap -o track.csv.
+    Announcements go to stderr; the summary (or the track) to stdout. Exit code 0 when the
+    robot arrived, 3 when it stopped safely before the destination.
+    """
+    from sgd.errors import ParameterError
+    from sgd.robot import default_robot, load_robot
+
+    robot = load_robot(robot_file) if robot_file is not None else default_robot()
+    if localize_only is not None:
+        devices = [n for n, v in (("--to", to), ("--sim", sim or None), ("--gps", gps), ("--motor", motor)) if v]
+        if devices:
+            raise ParameterError(f"--localize-only: runs no drive; leave out {', '.join(devices)}")
+        _localize(localize_only, robot, format, output)
+        return
+    if to is None:
+        raise ParameterError("--to: the destination is needed (an address or lat,lon)")
+    fmt = format or "text"
+    if fmt not in ("text", "json"):
+        raise ParameterError(f"--format: a drive writes text or json, got {fmt!r}")
+    devices_given = [n for n, v in (("--gps", gps), ("--feather", feather), ("--touch", touch), ("--motor", motor), ("--lidar", lidar)) if v]
+    if sim and devices_given:
+        raise ParameterError(f"--sim: drives the simulator; leave out {', '.join(devices_given)}")
+    if not sim and (scenario is not None or gnss is not None or seed is not None or fast):
+        raise ParameterError("--scenario/--gnss/--seed/--fast: only with --sim")
+    if gnss is not None and gnss not in ("ublox6", "rtk"):
+        raise ParameterError(f"--gnss: ublox6 or rtk, got {gnss!r}")
+    if fast and speak:
+        raise ParameterError("--speak: not with --fast (the drive runs faster than speech)")
+
+    from sgd.drive.announce import Announcer, Speech
+    from sgd.drive.routes import open_routes
+
+    routes = open_routes(server=server, map_path=str(map) if map is not None else None, token=token)
+    announcer = Announcer(lambda a: message(f"sgd drive: {a.text}"), speech=Speech(enabled=speak))
+    stop = _stop_on_signals()
+    writer = recorder = None
+    if log is not None:
+        from sgd.drive.record import DriveRecorder
+        from sgd.robotlog.mcapio import LogWriter
+
+        meta = {"source": "sim" if sim else "devices", "destination": to, "robot": str(robot_file or "default")}
+        writer = LogWriter(log, metadata=meta, overwrite=force)
+        recorder = DriveRecorder(writer)
+    try:
+        if sim:
+            from sgd.sim import Scenario, load_scenario
+
+            spec = load_scenario(scenario) if scenario is not None else Scenario()
+            if seed is not None or gnss is not None:
+                import dataclasses
+
+                spec = dataclasses.replace(
+                    spec,
+                    seed=spec.seed if seed is None else seed,
+                    gnss=spec.gnss if gnss is None else dataclasses.replace(spec.gnss, model=gnss),  # type: ignore[arg-type]
+                )
+            if fast:
+                from sgd.drive.headless import run_headless
+
+                result: Any = run_headless(
+                    spec, to, routes=routes, start=start, robot=robot, profile=profile, duration=max_time,
+                    recorder=recorder, announcer=announcer,
+                )
+            else:
+                from sgd.drive.devices import run_simulated
+
+                result = run_simulated(
+                    spec, dest=to, routes=routes, robot=robot, start=start, profile=profile,
+                    announcer=announcer, recorder=recorder, stop=stop, max_time=max_time,
+                )
+        else:
+            from sgd.drive.devices import run_devices
+            from sgd.robotlog.record import PortSpec, parse_lidar_address
+
+            ports = PortSpec(gps=gps, feather=feather, touch=touch, motor=motor, lidar=parse_lidar_address(lidar) if lidar else None)
+            result = run_devices(
+                ports, dest=to, routes=routes, robot=robot, start=start, profile=profile,
+                announcer=announcer, recorder=recorder, stop=stop, max_time=max_time,
+            )
+    finally:
+        if writer is not None:
+            writer.close()
+        if announcer.speech is not None:
+            announcer.speech.close()
+    from sgd.drive.report import drive_summary, summary_text
+
+    summary = drive_summary(result)
+    if fmt == "json":
+        emit_json(summary, output)
+    else:
+        emit_text(summary_text(summary), output)
+    if result.drive.state != "arrived":
+        message(f"sgd drive: stopped before the destination: {result.drive.detail}")
+        raise typer.Exit(3)
+
+
+def _localize(path: Path, robot: Any, format: str | None, output: str) -> None:
+    from sgd.drive.localize import localize_log, track_csv, track_geojson
+    from sgd.errors import ParameterError
+
+    fmt = format
+    if fmt is None:
+        fmt = "geojson" if str(output).lower().endswith((".geojson", ".json")) else "csv"
+    if fmt not in ("csv", "geojson"):
+        raise ParameterError(f"--format: --localize-only writes csv or geojson, got {fmt!r}")
+    result = localize_log(path, robot=robot)
+    data = track_geojson(result) if fmt == "geojson" else track_csv(result)
+    emit_bytes(data, output)
+    final = result.final
+    gps = f", GPS {result.gps_accepted} fused / {result.gps_rejected} rejected" if "gps" in result.topics else ""
+    message(
+        f"sgd drive --localize-only: {path}: {len(result.rows)} cycles over {final.t - result.rows[0].estimate.t:.1f} s "
+        f"({', '.join(f'{k} {v}' for k, v in result.counts.items() if v)}{gps}); "
+        f"final x {final.x:.3f} m, y {final.y:.3f} m, yaw {math.degrees(final.yaw):.1f}°"
+    )
+    for note in result.notes:
+        message(f"sgd drive --localize-only: {note}")

@@ -1,0 +1,830 @@
+"""The drive itself: sensor messages in, wheel commands out — the same code on the robot and in
+the simulator (:mod:`sgd.drive.devices` runs it on device drivers, :mod:`sgd.drive.headless`
+on the in-process simulator).
+
+:class:`Drive` is fed every device message (:meth:`Drive.on_message`, thread-safe) and
+stepped by its runner at the control rate (:meth:`Drive.cycle`). One cycle:
+
+1. the messages since the last cycle go to the localisation, the safety layers and the
+   battery monitor (a touch reading is handled at once, on the caller's thread: letting go of
+   a handle stops the wheels before the next cycle);
+2. the localiser predicts to now (:mod:`sgd.drive.ekf`);
+3. the path follower (level 9) proposes a command (:mod:`sgd.drive.follow`);
+4. the subsumption manager applies the levels 0–2 (:mod:`sgd.drive.safety`);
+5. a static obstacle that has held the robot for ``block_time`` is reported and the route is
+   re-planned from here; a moving one (a pedestrian) is waited out;
+6. the battery rule (S-1) is checked against the rest of the route;
+7. the command goes to the motors (which repeat it at 10 Hz with the keep-alive rule).
+
+States: ``starting`` (waiting for the sensors, planning), ``driving``, and the ends
+``arrived``, ``stopped`` (a safe stop before the destination: battery, a lost device, no way
+around an obstacle) and ``failed`` (an error; the exception is kept in :attr:`Drive.error`).
+In every state but ``driving`` the wheels are commanded to zero.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import threading
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Literal, Protocol
+
+import numpy as np
+
+from ..devices.messages import (
+    DeviceEvent,
+    GpsFix,
+    GstData,
+    ImuSample,
+    LaserRange,
+    LidarScan,
+    Message,
+    MotorReport,
+    TouchReading,
+    WheelCommand,
+)
+from ..errors import ParameterError, SgdError
+from ..geo import LocalFrame
+from ..robot import Robot, default_robot
+from ..routing import parse_place
+from .announce import Announcement, Announcer
+from .battery import BatteryMonitor, BatteryRefusedError, TripCheck, check_trip, route_energy_wh
+from .ekf import Estimate, FilterConfig, Localizer
+from .follow import FollowCommand, FollowerConfig, PathFollower
+from .measure import HAMBURG_DECLINATION_DEG, MeasurementConverter
+from .routes import RouteSource
+from .safety import (
+    Decision,
+    FollowerLayer,
+    LidarLayer,
+    SafetyConfig,
+    SubsumptionManager,
+    TouchLayer,
+    UserDistanceLayer,
+)
+
+__all__ = ["Drive", "DriveConfig", "DriveError", "DriveStatus", "Motors", "wheel_values"]
+
+log = logging.getLogger(__name__)
+
+State = Literal["starting", "driving", "arrived", "stopped", "failed"]
+
+
+class DriveError(SgdError, RuntimeError):
+    """The drive could not start or had to give up (no sensor data, no route)."""
+
+
+class Motors(Protocol):
+    """The motor controller as the drive sees it (:class:`sgd.devices.drivers.MotorDriver`)."""
+
+    def command(self, right: float, left: float) -> WheelCommand: ...
+
+    def stop_now(self) -> WheelCommand: ...
+
+
+class Recorder(Protocol):
+    """Where the drive's own records go (:class:`sgd.drive.record.DriveRecorder`)."""
+
+    def estimate(self, est: Estimate, lat: float, lon: float) -> None: ...
+
+    def decision(
+        self, t: float, follow: FollowCommand | None, decision: Decision, wheels: tuple[int, int], obstacle_m: float | None
+    ) -> None: ...
+
+    def status(self, t: float, status: DriveStatus) -> None: ...
+
+    def route(self, t: float, route: dict[str, Any], reason: str) -> None: ...
+
+    def announcement(self, item: Announcement) -> None: ...
+
+    def obstacle(self, t: float, record: dict[str, Any]) -> None: ...
+
+
+@dataclass(frozen=True, slots=True)
+class DriveConfig:
+    """Tuning of a drive; the robot's own numbers come from the robot file.
+
+    Parameters
+    ----------
+    control_rate
+        Cycles per second (20 Hz: a cycle every 50 ms).
+    clear_ahead
+        m beyond the stop distance that the circle steered must be free; otherwise a nearby
+        circle that is free is steered instead (passing a bollard beside the path).
+    arrive_blocked
+        Held by an obstacle this close (m) to the destination, the robot has arrived in front of it
+        (a destination on a facade cannot be reached closer than the safety distance).
+    block_time
+        Seconds a static obstacle must hold the robot before it is reported and the route is
+        re-planned around it.
+    dynamic_motion
+        An obstacle whose nearest point moves more than this (m) while the robot waits is
+        moving (a pedestrian): the wait starts again, nothing is reported.
+    max_replans
+        Re-plans after which the drive gives up (a stop).
+    start_timeout
+        Seconds to wait for the sensors (IMU heading, battery voltage, a position) before giving up.
+    prior_variance
+        m² of a start position given with ``--from``.
+    battery_tolerance
+        The predicted state of charge at the destination may dip this far below the reserve
+        (estimation noise) before the drive stops for the battery.
+    declination_deg
+        Magnetic declination added to the IMU's heading.
+    """
+
+    control_rate: float = 20.0
+    clear_ahead: float = 1.5
+    arrive_blocked: float = 1.5
+    follower: FollowerConfig = field(default_factory=FollowerConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    filter: FilterConfig | None = None
+    block_time: float = 15.0
+    dynamic_motion: float = 0.3
+    max_replans: int = 5
+    start_timeout: float = 15.0
+    prior_variance: float = 1.0
+    check_battery: bool = True
+    battery_tolerance: float = 0.01
+    declination_deg: float = HAMBURG_DECLINATION_DEG
+
+    def __post_init__(self) -> None:
+        for name in ("control_rate", "block_time", "dynamic_motion", "start_timeout", "prior_variance", "arrive_blocked"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ParameterError(f"drive.{name}: must be > 0, got {value}")
+        if self.max_replans < 0:
+            raise ParameterError(f"drive.max_replans: must be ≥ 0, got {self.max_replans}")
+        if not 0 <= self.battery_tolerance < 0.2:
+            raise ParameterError(f"drive.battery_tolerance: must lie in [0, 0.2), got {self.battery_tolerance}")
+
+
+@dataclass(frozen=True, slots=True)
+class DriveStatus:
+    """Where the drive stands (logged every cycle, returned at the end)."""
+
+    state: State
+    detail: str
+    progress_m: float
+    remaining_m: float
+    cross_track_m: float
+    route_length_m: float
+    soc: float | None
+    soc_at_end: float | None
+    replans: int
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "state": self.state,
+            "detail": self.detail,
+            "progress_m": round(self.progress_m, 3),
+            "remaining_m": round(self.remaining_m, 3),
+            "cross_track_m": round(self.cross_track_m, 4),
+            "route_length_m": round(self.route_length_m, 2),
+            "soc": None if self.soc is None else round(self.soc, 4),
+            "soc_at_end": None if self.soc_at_end is None else round(self.soc_at_end, 4),
+            "replans": self.replans,
+        }
+
+
+def wheel_values(robot: Robot, v: float, yaw_rate: float) -> tuple[float, float]:
+    """(right, left) controller units for a speed and yaw rate (the inverse of SPEC §9's model)."""
+    o, g = robot.odometry, robot.geometry
+    half = yaw_rate * o.track_width / 2.0
+    right = (v + half) / g.wheel_circumference * o.right_factor
+    left = (v - half) / g.wheel_circumference * o.left_factor
+    limit = robot.limits.max_wheel_value
+    return max(-limit, min(limit, right)), max(-limit, min(limit, left))
+
+
+class Drive:
+    """A drive to ``dest`` (see the module docstring).
+
+    Parameters
+    ----------
+    routes
+        The map server or a local map.
+    dest
+        The destination: an address or ``lat,lon``.
+    motors
+        The motor controller.
+    robot
+        The robot file.
+    start
+        Where the robot stands (``--from``): ``lat,lon``, or with a local map an address;
+        ``None``: from GPS.
+    profile
+        The user profile (its walking speed is the speed limit).
+    announcer, recorder
+        Where announcements and the drive's records go.
+    """
+
+    def __init__(
+        self,
+        *,
+        routes: RouteSource,
+        dest: str,
+        motors: Motors,
+        robot: Robot | None = None,
+        start: str | None = None,
+        profile: str | None = None,
+        config: DriveConfig | None = None,
+        announcer: Announcer | None = None,
+        recorder: Recorder | None = None,
+    ) -> None:
+        self.robot = robot = robot or default_robot()
+        self.config = cfg = config or DriveConfig()
+        self.routes = routes
+        self.dest = dest
+        self.profile = profile
+        self.motors = motors
+        self.announcer = announcer or Announcer()
+        self.recorder = recorder
+        if self.recorder is not None:
+            previous = self.announcer.sink
+            rec = self.recorder
+
+            def both(item: Announcement) -> None:
+                rec.announcement(item)
+                if previous is not None:
+                    previous(item)
+
+            self.announcer.sink = both
+        g = robot.geometry
+        self.filter_config = cfg.filter or FilterConfig(gps_antenna=(g.gps.x, g.gps.y), imu_position=g.imu.x)
+        self.touch = TouchLayer(cfg.safety)
+        self.user = UserDistanceLayer(cfg.safety)
+        self.lidar = LidarLayer(robot, cfg.safety)
+        self.inputs = FollowerLayer(cfg.safety, gps=True)
+        self.manager = SubsumptionManager()
+        self.battery = BatteryMonitor(robot.battery)
+        self.state: State = "starting"
+        self.detail = "waiting for the sensors"
+        self.error: BaseException | None = None
+        self.route: dict[str, Any] | None = None
+        self.routes_taken: list[dict[str, Any]] = []
+        self.trip: TripCheck | None = None
+        self.follower: PathFollower | None = None
+        self.replans = 0
+        self.frame: LocalFrame | None = None
+        self.converter: MeasurementConverter | None = None
+        self.localizer: Localizer | None = None
+        self.estimate: Estimate | None = None
+        self.last_follow: FollowCommand | None = None
+        self.last_decision: Decision | None = None
+        self.last_wheels: tuple[int, int] = (0, 0)
+        self.started_at: float | None = None
+        self.driving_since: float | None = None
+        self.ended_at: float | None = None
+        self._start_text = start
+        self._start_latlon: tuple[float, float] | None = None
+        self._lock = threading.RLock()
+        self._inbox: deque[tuple[Message, float]] = deque()
+        self._last_cycle: float | None = None
+        self._pending_gps: list[tuple[GpsFix, float]] = []
+        self._block: tuple[float, float, float] | None = None  # (since, x, y) of the static obstacle
+        self._clouds: deque[tuple[float, np.ndarray]] = deque()  # lidar points (map frame) while held
+        self._next_replan_try = -math.inf
+        self._remaining_wh: float | None = None
+        self._remaining_at = -math.inf
+        self._soc_end: float | None = None
+        self._odom_last: tuple[float, float] | None = None
+        self._scans_seen = 0
+        self._route_offsets: np.ndarray = np.zeros(0)
+        self._route_surfaces: list[str] = []
+        self._route_slopes: list[float] = []
+        if start is not None:
+            self._prepare_start(start)
+
+    # -- setup ----------------------------------------------------------------------------------
+
+    def _prepare_start(self, start: str) -> None:
+        place = parse_place(start)
+        if place.kind == "latlon":
+            assert place.lat is not None and place.lon is not None
+            self._set_frame(place.lat, place.lon, prior=True)
+            self._start_latlon = (place.lat, place.lon)
+            return
+        # an address or node: the map says where it is (only a local map can route from one)
+        route = self.routes.route(start, self.dest, profile=self.profile)  # type: ignore[arg-type]
+        lat, lon = float(route["from"]["lat"]), float(route["from"]["lon"])
+        self._set_frame(lat, lon, prior=True)
+        self._start_latlon = (lat, lon)
+        self._take_route(route, reason="start")
+
+    def _set_frame(self, lat: float, lon: float, *, prior: bool) -> None:
+        self.frame = LocalFrame(lat, lon)
+        self.converter = MeasurementConverter(self.frame, self.robot, declination_deg=self.config.declination_deg)
+        self.localizer = Localizer(
+            self.filter_config, prior=(0.0, 0.0, self.config.prior_variance) if prior else None
+        )
+
+    # -- input (any thread) -----------------------------------------------------------------------
+
+    def on_message(self, msg: Message, t: float | None = None) -> None:
+        """Take a device message received at host time ``t`` (default: its ``t_host``). Thread-safe."""
+        when = t if t is not None else getattr(msg, "t_host", None)
+        if when is None:
+            return
+        if isinstance(msg, TouchReading):
+            with self._lock:
+                was = self.touch.both
+                both = self.touch.update(msg, when)
+                if was and not both:
+                    # S-3: a hand came off: stop now, not at the next cycle
+                    self._stop_wheels()
+            return
+        self._inbox.append((msg, when))
+
+    def _stop_wheels(self) -> None:
+        self.last_wheels = (0, 0)
+        try:
+            self.motors.stop_now()
+        except Exception:
+            log.exception("the motors could not be stopped")
+
+    def _take_messages(self) -> None:
+        inbox = self._inbox
+        items = []
+        while inbox:
+            items.append(inbox.popleft())
+        items.sort(key=lambda item: item[1])
+        for msg, t in items:
+            self._take(msg, t)
+
+    def _take(self, msg: Message, t: float) -> None:
+        if isinstance(msg, WheelCommand):
+            if self.converter is not None:
+                self.converter.note_command(msg)
+            return
+        if isinstance(msg, DeviceEvent):
+            if msg.event in ("lost", "unavailable", "closed"):
+                self._lost(msg.device)
+            return
+        if isinstance(msg, LaserRange):
+            self.user.update(msg, t)
+            return
+        if isinstance(msg, LidarScan):
+            self.lidar.update(msg, t)
+            return
+        if isinstance(msg, MotorReport):
+            self.battery.update_voltage(msg.volt_v, t)
+            self.inputs.seen("odometry", t)
+            if self.converter is not None and self.localizer is not None:
+                m = self.converter.odom(msg, t)
+                if m is not None:
+                    self.localizer.add(m)
+                    self._odom_last = (m.v, t)
+            return
+        if isinstance(msg, ImuSample):
+            self.inputs.seen("imu", t)
+            if self.converter is not None and self.localizer is not None:
+                m = self.converter.imu(msg, t)
+                if m is not None:
+                    self.localizer.add(m)
+            return
+        if isinstance(msg, GstData):
+            if self.converter is not None:
+                self.converter.gst(msg, t)
+            return
+        if isinstance(msg, GpsFix):
+            if msg.mode >= 2:
+                self.inputs.seen("gps", t)
+            if self.frame is None and msg.mode >= 2 and msg.lat is not None and msg.lon is not None:
+                self._set_frame(msg.lat, msg.lon, prior=False)
+            if self.converter is not None and self.localizer is not None:
+                m = self.converter.gps(msg, t)
+                if m is not None:
+                    self.localizer.add(m)
+
+    def _lost(self, device: str) -> None:
+        if device == "touch":
+            self.touch.watch.lost = True
+            self._stop_wheels()
+        elif device == "feather":
+            self.user.watch.lost = True
+            self.inputs.lost("imu")
+        elif device == "lidar":
+            self.lidar.watch.lost = True
+        elif device == "motor":
+            self.inputs.lost("odometry")
+        elif device == "gps":
+            self.inputs.lost("gps")
+
+    # -- the cycle -------------------------------------------------------------------------------
+
+    @property
+    def finished(self) -> bool:
+        return self.state in ("arrived", "stopped", "failed")
+
+    def cycle(self, now: float) -> tuple[int, int]:
+        """One control cycle at host time ``now``; returns the wheel values commanded.
+
+        Any exception inside ends the drive (``failed``) with the wheels stopped; it is kept in
+        :attr:`error` and re-raised to the caller.
+        """
+        with self._lock:
+            try:
+                return self._cycle(now)
+            except BaseException as exc:
+                self._stop_wheels()
+                if self.state not in ("arrived", "stopped", "failed"):
+                    self._end("failed", f"{type(exc).__name__}: {exc}", now)
+                self.error = exc
+                raise
+
+    def _cycle(self, now: float) -> tuple[int, int]:
+        if self.started_at is None:
+            self.started_at = now
+        dt = 1.0 / self.config.control_rate if self._last_cycle is None else max(now - self._last_cycle, 1e-3)
+        self._last_cycle = now
+        self._take_messages()
+        est = self.localizer.step(now) if self.localizer is not None else None
+        self.estimate = est
+        if est is not None and self.recorder is not None and self.frame is not None:
+            lat, lon = self.frame.to_latlon(est.x, est.y)
+            self.recorder.estimate(est, float(lat), float(lon))
+        if self.state == "starting":
+            self._starting(now, est)
+        follow: FollowCommand | None = None
+        wheels = (0, 0)
+        decision: Decision
+        if self.state == "driving" and est is not None and self.follower is not None:
+            if self.lidar.scans != self._scans_seen:
+                # a new scan: choose how to pass what is near the path
+                self._scans_seen = self.lidar.scans
+                pts = self.lidar.points(self.config.follower.offset_window + 1.5)
+                c, s = math.cos(est.yaw), math.sin(est.yaw)
+                world = np.column_stack([est.x + pts[:, 0] * c - pts[:, 1] * s, est.y + pts[:, 0] * s + pts[:, 1] * c])
+                self.follower.keep_clear(world)
+            follow = self._steer_clear(self.follower.command(est.x, est.y, est.yaw, dt=dt))
+            self.last_follow = follow
+            decision = self._arbitrate(now, follow)
+            ahead = self._goal_blocked(follow, decision)
+            if follow.arrived or ahead is not None:
+                self._end("arrived", "arrived at the destination" + (ahead or ""), now)
+                self.announcer.update(now, follow.progress, 0.0, arrived=True)
+                decision = Decision(0.0, 0.0, 9, "arrived", decision.verdicts)
+            else:
+                self.announcer.update(now, follow.progress, max(est.v, 0.0))
+                self._watch_blockage(now, est, follow, decision)
+                self._watch_battery(now, est, follow, dt)
+            if self.state == "driving" and not decision.stopped:
+                right, left = wheel_values(self.robot, decision.v, decision.yaw_rate)
+                wheels = self._command(right, left)
+            else:
+                wheels = self._command(0, 0)
+            self.follower.observe_speed(decision.v)
+        else:
+            decision = Decision(0.0, 0.0, 9, self.detail, ())
+            wheels = self._command(0, 0)
+        self.last_decision = decision
+        if self.recorder is not None:
+            ob = self.lidar.obstacle
+            self.recorder.decision(now, follow, decision, wheels, ob.distance if ob is not None else None)
+            self.recorder.status(now, self.status())
+        return wheels
+
+    def _command(self, right: float, left: float) -> tuple[int, int]:
+        # Under the lock, with the touch layer's latest word: a release handled on another thread
+        # since this cycle began must not be overridden by a stale non-zero command.
+        if (right, left) != (0, 0) and not self.touch.both:
+            right, left = 0, 0
+        cmd = self.motors.command(right, left)
+        self.last_wheels = (cmd.right, cmd.left)
+        return self.last_wheels
+
+    def _goal_blocked(self, follow: FollowCommand, decision: Decision) -> str | None:
+        """Whether the robot stands in front of its destination and may not go nearer.
+
+        A destination on a facade (an address's entrance node is a node of the building) cannot
+        be reached closer than the safety distance (S-2): held by the lidar within
+        ``arrive_blocked`` metres of the goal, the robot has arrived — in front of it.
+        """
+        if not (decision.stopped and decision.active_level == 2 and self.lidar.blocked):
+            return None
+        goal = self.follower.path[-1] if self.follower is not None else None
+        est = self.estimate
+        if goal is None or est is None or follow.remaining > self.config.arrive_blocked + 1.0:
+            return None
+        gap = math.hypot(goal[0] - est.x, goal[1] - est.y)
+        if gap > self.config.arrive_blocked:
+            return None
+        return f" (stopped {gap:.1f} m in front of it: an obstacle there keeps the safety distance)"
+
+    def _steer_clear(self, follow: FollowCommand) -> FollowCommand:
+        """Bend the follower's circle around an object that stands on it, when a near one is free.
+
+        The circle pure pursuit steers cuts the path's bends; an object beside the path (a
+        bollard, a fence post, the end of a wall) can stand on it although the path itself
+        passes it. Circles aiming farther along the path, then circles of every curvature up to
+        1/m, nearest to the follower's first, are tried; the first whose corridor is free for
+        the stopping distance plus ``clear_ahead`` is steered. When none is, the robot creeps
+        (``min_speed``) on the first circle free just beyond the stopping distance — round a
+        corner too tight to see far into. Turning on the spot with no room to turn becomes such
+        a creep too. The lidar layer judges the chosen circle like any other: this only
+        chooses where to go, never whether it is safe.
+        """
+        if follow.arrived or (follow.v <= 0 and not follow.rotating):
+            return follow
+        if follow.rotating and self.lidar.rotation_clear:
+            return follow
+        assert self.follower is not None
+        lim = self.robot.limits
+        creep = self.config.follower.min_speed
+        if not follow.rotating:
+            self.lidar.set_motion(follow.curvature, follow.v, self.follower.speed_limit)
+            if self.lidar.distance_on(follow.curvature) > self.lidar.stop_distance + self.config.clear_ahead:
+                return follow
+        est = self.estimate
+        base = follow.curvature if not follow.rotating else (1.0 if follow.yaw_rate >= 0 else -1.0)
+        candidates: list[float] = []
+        if est is not None:
+            # aim farther along the path: cuts a corner that is too tight to drive into
+            candidates += [self.follower.curvature_towards(est.x, est.y, est.yaw, la) for la in (2.0, 3.0, 4.0, 5.0)]
+        grid = np.round(np.arange(-1.0, 1.0001, 0.1), 2)
+        candidates += sorted(grid.tolist(), key=lambda k: (abs(k - base), k))
+        if not follow.rotating:
+            for kappa in candidates:
+                v = min(follow.v, lim.max_yaw_rate / abs(kappa)) if abs(kappa) > 1e-9 else follow.v
+                if self.lidar.distance_on(kappa) > self.lidar.stop_distance + self.config.clear_ahead:
+                    return dataclasses.replace(follow, v=v, curvature=kappa, yaw_rate=v * kappa, rotating=False)
+        self.lidar.set_motion(base, creep, self.follower.speed_limit)
+        tight = self.lidar.stop_distance + 0.3
+        sign = 1.0 if base >= 0 else -1.0
+        for kappa in candidates + [sign * 1.5, sign * 2.0, -sign * 1.5, -sign * 2.0]:
+            v = min(creep, lim.max_yaw_rate / abs(kappa)) if abs(kappa) > 1e-9 else creep
+            if self.lidar.distance_on(kappa) > tight:
+                return dataclasses.replace(follow, v=v, curvature=kappa, yaw_rate=v * kappa, rotating=False)
+        return follow
+
+    def _arbitrate(self, now: float, follow: FollowCommand) -> Decision:
+        assert self.follower is not None
+        verdicts = [
+            self.touch.verdict(now),
+            self.user.verdict(now),
+            self.lidar.verdict(
+                now, curvature=follow.curvature, v_ref=self.follower.speed_limit, rotating=follow.rotating, v=follow.v
+            ),
+            self.inputs.verdict(now),
+        ]
+        return self.manager.arbitrate(verdicts, follow.v, follow.yaw_rate, rotating=follow.rotating)
+
+    # -- starting ---------------------------------------------------------------------------------
+
+    def _missing(self, est: Estimate | None) -> list[str]:
+        missing = []
+        if self.battery.volts is None or self.battery.reports < 3:
+            missing.append("battery voltage (motor controller)")
+        if est is None:
+            if self.localizer is None or self.localizer._yaw0 is None:
+                missing.append("IMU heading")
+            if self.frame is None:
+                missing.append("a GPS fix")
+        return missing
+
+    def _starting(self, now: float, est: Estimate | None) -> None:
+        missing = self._missing(est)
+        if missing:
+            self.detail = "waiting for: " + ", ".join(missing)
+            assert self.started_at is not None
+            if now - self.started_at > self.config.start_timeout:
+                raise DriveError(f"no data after {self.config.start_timeout:g} s from: {', '.join(missing)}")
+            return
+        assert est is not None and self.frame is not None
+        if self.route is None:
+            lat, lon = self.frame.to_latlon(est.x, est.y)
+            start = self._start_latlon or (float(lat), float(lon))
+            self._take_route(self.routes.route(start, self.dest, profile=self.profile), reason="start")
+        assert self.route is not None
+        soc = self.battery.start()
+        assert soc is not None
+        if self.config.check_battery:
+            self.trip = check_trip(self.route, self.robot.battery, soc=soc, speed=self._speed_limit())
+            if not self.trip.allowed:
+                self.announcer.say(now, "The battery is too low for this route. I will not start.", kind="drive")
+                self._end("stopped", f"refused: {self.trip.describe()}", now)
+                raise BatteryRefusedError(f"battery: {self.trip.describe()}; not starting")
+        self.state = "driving"
+        self.driving_since = now
+        self.detail = "driving"
+        length = float(self.route.get("length_m") or 0.0)
+        minutes = max(1, round(float(self.route.get("duration_s") or 0.0) / 60.0))
+        to = (self.route.get("to") or {}).get("label") or self.dest
+        self.announcer.say(now, f"Route to {to}: {length:.0f} metres, about {minutes} minutes.", kind="drive")
+        self.announcer.update(now, 0.0, 0.0)
+
+    def _speed_limit(self) -> float:
+        speed = float((self.route or {}).get("walking_speed_m_s") or 0.9)
+        return min(speed, self.robot.limits.max_speed)
+
+    def _take_route(self, route: dict[str, Any], *, reason: str, offset_m: float = 0.0) -> None:
+        if self.frame is None:
+            first = route["waypoints"][0]
+            self._set_frame(float(first["lat"]), float(first["lon"]), prior=False)
+        assert self.frame is not None
+        lats = [float(w["lat"]) for w in route["waypoints"]]
+        lons = [float(w["lon"]) for w in route["waypoints"]]
+        x, y = self.frame.to_xy(lats, lons)
+        path = np.column_stack([np.atleast_1d(x), np.atleast_1d(y)])
+        self.route = route
+        self.routes_taken.append(route)
+        lim = self.robot.limits
+        self.follower = PathFollower(
+            path,
+            speed_limit=self._speed_limit(),
+            config=self.config.follower,
+            max_accel=lim.max_accel,
+            max_yaw_rate=lim.max_yaw_rate,
+        )
+        segments = route.get("segments") or []
+        self._route_offsets = np.cumsum([0.0] + [float(s.get("length_m") or 0.0) for s in segments])
+        self._route_surfaces = [str(s.get("surface") or "paving_stones") for s in segments]
+        self._route_slopes = [float(s.get("slope") or 0.0) for s in segments]
+        self._remaining_at = -math.inf
+        self.announcer.set_route(route.get("instructions") or [])
+        if self.recorder is not None:
+            self.recorder.route(self._last_cycle or 0.0, route, reason)
+
+    # -- obstacles --------------------------------------------------------------------------------
+
+    def _watch_blockage(self, now: float, est: Estimate, follow: FollowCommand, decision: Decision) -> None:
+        """Report and re-plan around a static obstacle that has held the robot for ``block_time``.
+
+        Held: the lidar layer stops the robot (an object in the way, the way not yet clear for
+        long enough, or no room to turn). Static: the spot the nearest object occupies now was
+        occupied a second ago too (a wall, a parked car); a pedestrian walking through is
+        somewhere else a second later, and the wait starts again — it is waited out.
+        """
+        held = decision.stopped and decision.active_level == 2
+        if not held:
+            if self._block is not None:
+                self._block = None
+                self._clouds.clear()
+                self.detail = "driving"
+            return
+        c, s = math.cos(est.yaw), math.sin(est.yaw)
+        pts = self.lidar.points(4.0)
+        cloud = np.column_stack([est.x + pts[:, 0] * c - pts[:, 1] * s, est.y + pts[:, 0] * s + pts[:, 1] * c])
+        ob = self.lidar.obstacle
+        if ob is not None:
+            spot = (est.x + ob.point[0] * c - ob.point[1] * s, est.y + ob.point[0] * s + ob.point[1] * c)
+            distance = ob.distance
+        elif len(cloud):
+            k = int(np.argmin(np.hypot(pts[:, 0], pts[:, 1])))
+            spot, distance = (float(cloud[k, 0]), float(cloud[k, 1])), float(np.hypot(*pts[k]) - self.robot.geometry.lidar.x)
+        else:
+            return
+        if not self._clouds or now - self._clouds[-1][0] >= 0.5:
+            self._clouds.append((now, cloud))
+        while len(self._clouds) > 1 and now - self._clouds[1][0] >= 1.0:
+            self._clouds.popleft()  # keep the newest cloud that is at least a second old
+        old_t, old = self._clouds[0]
+        static = now - old_t >= 1.0 and len(old) > 0 and float(np.hypot(old[:, 0] - spot[0], old[:, 1] - spot[1]).min()) <= self.config.dynamic_motion
+        if self._block is None:
+            self.announcer.say(now, "Obstacle ahead. Waiting.", kind="drive")
+            self._block = (now, spot[0], spot[1])
+        elif now - old_t >= 1.0 and not static:
+            self._block = (now, spot[0], spot[1])  # something moving: wait again from now
+        waited = now - self._block[0]
+        self.detail = f"waiting: obstacle at {distance:.1f} m for {waited:.0f} s"
+        if waited >= self.config.block_time and now >= self._next_replan_try:
+            self._replan(now, est, follow, max(distance, 0.0))
+
+    def _replan(self, now: float, est: Estimate, follow: FollowCommand, distance: float) -> None:
+        assert self.frame is not None and self.follower is not None and self.route is not None
+        if self.replans >= self.config.max_replans:
+            self.announcer.say(now, "I cannot find a way around the obstacles. Stopping here.", kind="drive")
+            self._end("stopped", f"gave up after {self.replans} re-plans around obstacles", now)
+            return
+        lat, lon = (float(v) for v in self.frame.to_latlon(est.x, est.y))
+        restart = self._restart_point(follow)
+        # the next waypoint of the route beyond the obstacle
+        beyond = follow.progress + self.robot.geometry.lidar.x + distance + 0.5
+        nxt = self.follower.point_at(min(beyond, self.follower.length))
+        waypoints = self.route["waypoints"]
+        wx, wy = self.frame.to_xy([float(w["lat"]) for w in waypoints], [float(w["lon"]) for w in waypoints])
+        along = np.hypot(np.asarray(wx) - nxt[0], np.asarray(wy) - nxt[1])
+        nearest = int(np.argmin(along))
+        nlat, nlon = float(waypoints[nearest]["lat"]), float(waypoints[nearest]["lon"])
+        record: dict[str, Any] = {"position": [lat, lon], "next": [nlat, nlon], "distance_m": round(distance, 2)}
+        self.announcer.say(now, "The way is blocked. Looking for another route.", kind="drive")
+        try:
+            record["answer"] = self.routes.report_obstacle((lat, lon), (nlat, nlon))
+        except SgdError as exc:
+            record["error"] = str(exc)
+            log.warning("obstacle report failed: %s", exc)
+        try:
+            route = self.routes.route(restart, self.dest, profile=self.profile)
+        except SgdError as exc:
+            record["replan_error"] = str(exc)
+            if self.recorder is not None:
+                self.recorder.obstacle(now, record)
+            self.announcer.say(now, "There is no other way. Waiting for the way to clear.", kind="drive")
+            self._next_replan_try = now + self.config.block_time
+            return
+        if self.recorder is not None:
+            self.recorder.obstacle(now, record)
+        self.replans += 1
+        self._block = None
+        self._clouds.clear()
+        self._take_route(route, reason="replan")
+        if self.config.check_battery and self.battery.soc is not None:
+            trip = check_trip(route, self.robot.battery, soc=self.battery.soc, speed=self._speed_limit())
+            if trip.soc_end < trip.reserve - self.config.battery_tolerance:
+                self.announcer.say(now, "The new route is too long for the battery. Stopping here.", kind="drive")
+                self._end("stopped", f"battery: the new route: {trip.describe()}", now)
+                return
+        self.announcer.say(now, f"New route: {float(route.get('length_m') or 0.0):.0f} metres.", kind="drive")
+
+    def _restart_point(self, follow: FollowCommand) -> tuple[float, float]:
+        """Where a re-planned route starts: a waypoint of the old route a little behind the robot.
+
+        The report blocks the map around the robot, so a route from its exact position would
+        start at the nearest node outside the block — which may lie behind a wall or a hedge.
+        The old route's last waypoint at least 1.5 m behind is reachable: the robot came that way.
+        """
+        assert self.frame is not None and self.follower is not None and self.route is not None
+        waypoints = self.route["waypoints"]
+        wx, wy = self.frame.to_xy([float(w["lat"]) for w in waypoints], [float(w["lon"]) for w in waypoints])
+        pts = np.column_stack([np.atleast_1d(wx), np.atleast_1d(wy)])
+        # each waypoint's distance along the path (the path goes through them in order)
+        s_way = np.array([float(self.follower.cum[int(np.argmin(np.hypot(*(self.follower.path - p).T)))]) for p in pts])
+        behind = np.nonzero(s_way <= follow.progress - 1.5)[0]
+        if len(behind) == 0:
+            est = self.estimate
+            assert est is not None
+            lat, lon = self.frame.to_latlon(est.x, est.y)
+            return float(lat), float(lon)
+        w = waypoints[int(behind[-1])]
+        return float(w["lat"]), float(w["lon"])
+
+    # -- battery ---------------------------------------------------------------------------------
+
+    def _watch_battery(self, now: float, est: Estimate, follow: FollowCommand, dt: float) -> None:
+        b = self.battery
+        k = int(np.searchsorted(self._route_offsets, follow.progress, side="right") - 1) if len(self._route_surfaces) else -1
+        surface = self._route_surfaces[k] if 0 <= k < len(self._route_surfaces) else "paving_stones"
+        slope = self._route_slopes[k] if 0 <= k < len(self._route_slopes) else 0.0
+        metres = max(est.v, 0.0) * dt
+        b.add_driven(metres, seconds=dt, surface=surface, climb_m=metres * math.sin(math.radians(slope)))
+        if not self.config.check_battery or self.route is None:
+            return
+        if now - self._remaining_at >= 1.0:
+            self._remaining_wh = route_energy_wh(self.route, self.robot.battery, speed=self._speed_limit(), from_m=follow.progress)
+            self._remaining_at = now
+            self._soc_end = b.soc_at_end(self._remaining_wh)
+        soc_end = self._soc_end
+        if soc_end is not None and soc_end < self.robot.battery.reserve - self.config.battery_tolerance:
+            self.announcer.say(
+                now,
+                f"The battery is too low to reach the destination with {100 * self.robot.battery.reserve:.0f} percent left. "
+                "Stopping here. Please call for help.",
+                kind="drive",
+            )
+            self._end("stopped", f"battery: {100 * (b.soc or 0):.0f} % now, {100 * soc_end:.0f} % predicted at the destination", now)
+
+    # -- the end ----------------------------------------------------------------------------------
+
+    def _end(self, state: State, detail: str, now: float) -> None:
+        self.state = state
+        self.detail = detail
+        self.ended_at = now
+        self._stop_wheels()
+        log.info("drive %s: %s", state, detail)
+
+    def stop(self, now: float, reason: str = "stopped by the operator") -> None:
+        """End the drive now (Ctrl-C): the wheels stop."""
+        with self._lock:
+            if not self.finished:
+                self._end("stopped", reason, now)
+
+    def status(self) -> DriveStatus:
+        f = self.last_follow
+        return DriveStatus(
+            state=self.state,
+            detail=self.detail,
+            progress_m=f.progress if f is not None else 0.0,
+            remaining_m=f.remaining if f is not None else (self.follower.length if self.follower else 0.0),
+            cross_track_m=f.cross_track if f is not None else 0.0,
+            route_length_m=float((self.route or {}).get("length_m") or 0.0),
+            soc=self.battery.soc,
+            soc_at_end=self._soc_end,
+            replans=self.replans,
+        )
+
+
+def on_every(callback: Callable[[Message], None]) -> Callable[[Message], None]:
+    """A sink that never lets a callback's exception escape into a driver thread."""
+
+    def sink(msg: Message) -> None:
+        try:
+            callback(msg)
+        except Exception:
+            log.exception("drive: a message handler failed")
+
+    return sink

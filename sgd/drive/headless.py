@@ -1,0 +1,446 @@
+"""The fast runner: the drive on the in-process simulator, as fast as the machine goes.
+
+:func:`run_headless` steps :class:`sgd.sim.Simulator` and the same :class:`~sgd.drive.core.Drive`
+that runs on the robot. The GPS readings are turned into the NMEA sentences the receiver
+sends (:func:`sgd.sim.devices.encode_reading`) and decoded by the driver's codec (fixes merged
+per cycle as gpsd does, GST for the RTK receiver's error estimates); the other devices' readings
+are handed over as the messages their codecs decode (IMU and laser samples, touch readings,
+motor reports, lidar telegrams) — their byte round trip is the devices' own tested business, and
+the device mode (``sgd drive --sim``) exercises it. The motor commands go through :class:`SimMotors`, which mirrors
+:class:`~sgd.devices.drivers.MotorDriver`: the fresh command is sent at 10 Hz, ``0,0`` when it
+is older than the keep-alive timeout, and a stop is sent at once. What differs from the real
+device path is only the transport (no ptys, no threads) and the clock (simulated).
+
+The control cycle runs in step with the touch strips' readings (both at 20 Hz), so a reading
+that shows a hand let go is acted on at the moment it arrives, as the driver thread does on
+the robot.
+
+The result carries a per-cycle :class:`Trace` with the ground truth (for the acceptance
+tests: cross-track error, arrival, distance to obstacles, command latency).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..devices.codec import Codec
+from ..devices.messages import DeviceEvent, LidarScan, Message, WheelCommand
+from ..devices.motor import CommandKeeper
+from ..devices.nmea import NmeaCodec
+from ..errors import ParameterError
+from ..geo import LocalFrame
+from ..robot import Robot, default_robot
+from ..sim.scenario import Position, Scenario
+from ..sim.simulator import GroundTruth, Simulator
+from ..sim.world import World
+from .announce import Announcer
+from .core import Drive, DriveConfig
+from .routes import RouteSource
+
+__all__ = ["Fault", "HeadlessResult", "SimMotors", "Trace", "run_headless"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, slots=True)
+class Fault:
+    """A device failure at simulated time ``at``: ``freeze`` (it stops sending) or ``unplug``
+    (it stops sending and the link reports it lost)."""
+
+    at: float
+    device: Literal["gps", "feather", "touch", "motor", "lidar"]
+    kind: Literal["freeze", "unplug"] = "freeze"
+
+
+class SimMotors:
+    """The motor controller's host side on the simulator (see the module docstring)."""
+
+    def __init__(self, sim: Simulator, *, timeout_s: float = 1.0, sink: Callable[[Message], None] | None = None) -> None:
+        self.sim = sim
+        self.keeper = CommandKeeper(timeout_s=timeout_s)
+        self.sink = sink
+        self.epoch = sim.scenario.start_epoch
+        #: Every command written: (simulated time, right, left).
+        self.sent: list[tuple[float, int, int]] = []
+        self.enabled = True
+
+    def command(self, right: float, left: float) -> WheelCommand:
+        return self.keeper.set(right, left, self.sim.time)
+
+    def stop_now(self) -> WheelCommand:
+        cmd = self.keeper.set(0, 0, self.sim.time)
+        self._send(cmd)
+        return cmd
+
+    def tick(self) -> None:
+        """The 10 Hz send."""
+        self._send(self.keeper.due(self.sim.time))
+
+    def _send(self, cmd: WheelCommand) -> None:
+        if not self.enabled:
+            return  # the controller is unplugged: nothing reaches it (its own watchdog stops it)
+        self.sim.command(cmd.right, cmd.left)
+        t = self.sim.time
+        self.sent.append((t, cmd.right, cmd.left))
+        if self.sink is not None:
+            self.sink(WheelCommand(cmd.right, cmd.left, t_host=self.epoch + t))
+
+
+@dataclass
+class Trace:
+    """Per control cycle (simulated seconds ``t``): truth (sim frame), estimate, command, safety."""
+
+    t: list[float] = field(default_factory=list)
+    true_x: list[float] = field(default_factory=list)
+    true_y: list[float] = field(default_factory=list)
+    true_yaw: list[float] = field(default_factory=list)
+    speed: list[float] = field(default_factory=list)
+    est_x: list[float] = field(default_factory=list)  # the drive's map frame
+    est_y: list[float] = field(default_factory=list)
+    v_cmd: list[float] = field(default_factory=list)
+    w_cmd: list[float] = field(default_factory=list)
+    wheels: list[tuple[int, int]] = field(default_factory=list)
+    level: list[int] = field(default_factory=list)
+    route_index: list[int] = field(default_factory=list)
+    obstacle_ahead: list[float] = field(default_factory=list)  # the lidar layer's distance (inf: none)
+    scripted_distance: list[float] = field(default_factory=list)  # m from the lidar to the nearest scripted obstacle
+    state: list[str] = field(default_factory=list)
+    #: GPS fixes: (t, error east, error north, quality) of the receiver (the simulator's truth).
+    gps_errors: list[tuple[float, float, float, float]] = field(default_factory=list)
+    truth: list[GroundTruth] = field(default_factory=list)
+
+    def array(self, name: str) -> NDArray[np.float64]:
+        return np.asarray(getattr(self, name), dtype=float)
+
+
+@dataclass
+class HeadlessResult:
+    """A finished headless drive."""
+
+    drive: Drive
+    trace: Trace
+    sim: Simulator
+    motors: SimMotors
+    wall_time: float
+    cycle_times: NDArray[np.float64]  # s of compute per control cycle
+
+    @property
+    def state(self) -> str:
+        return self.drive.state
+
+    @property
+    def sim_time(self) -> float:
+        return self.sim.time
+
+    def _sim_xy(self, lat: Sequence[float], lon: Sequence[float]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        x, y = self.sim.frame.to_xy(np.asarray(lat, dtype=float), np.asarray(lon, dtype=float))
+        return np.atleast_1d(x), np.atleast_1d(y)
+
+    def route_xy(self, index: int = -1) -> NDArray[np.float64]:
+        """A route's waypoints in the simulator's frame (n × 2)."""
+        route = self.drive.routes_taken[index]
+        x, y = self._sim_xy([w["lat"] for w in route["waypoints"]], [w["lon"] for w in route["waypoints"]])
+        return np.column_stack([x, y])
+
+    def destination_error(self) -> float:
+        """m from the robot's true final position to the last route's destination waypoint."""
+        goal = self.route_xy(-1)[-1]
+        return float(math.hypot(self.sim.x - goal[0], self.sim.y - goal[1]))
+
+    def cross_track(self, *, moving_only: bool = True) -> NDArray[np.float64]:
+        """The true distance (m) of base_footprint from the route it was following, per cycle."""
+        tr = self.trace
+        x, y = tr.array("true_x"), tr.array("true_y")
+        idx = np.asarray(tr.route_index, dtype=int)
+        keep = np.array([s == "driving" for s in tr.state]) & (idx >= 0)
+        if moving_only:
+            keep &= tr.array("speed") > 0.05
+        out = np.full(len(x), np.nan)
+        for r in np.unique(idx[keep]):
+            sel = keep & (idx == r)
+            out[sel] = _distance_to_polyline(np.column_stack([x[sel], y[sel]]), self.route_xy(int(r)))
+        return out[keep]
+
+    def fused_errors(self) -> NDArray[np.float64]:
+        """m between the estimate and the truth, per cycle while driving."""
+        tr = self.trace
+        x, y = tr.array("est_x"), tr.array("est_y")
+        keep = np.isfinite(x) & np.array([s == "driving" for s in tr.state])
+        if not keep.any() or self.drive.frame is None:
+            return np.zeros(0)
+        lat, lon = self.drive.frame.to_latlon(x[keep], y[keep])
+        ex, ey = self._sim_xy(lat, lon)
+        return np.hypot(ex - tr.array("true_x")[keep], ey - tr.array("true_y")[keep])
+
+    def gps_errors(self) -> NDArray[np.float64]:
+        """m of each GPS fix's own error while driving (the receiver's truth)."""
+        tr = self.trace
+        if not tr.gps_errors:
+            return np.zeros(0)
+        t0 = self.drive.driving_since
+        t1 = self.drive.ended_at if self.drive.ended_at is not None else math.inf
+        epoch = self.sim.scenario.start_epoch
+        arr = np.asarray(tr.gps_errors, dtype=float)
+        keep = np.isfinite(arr[:, 1])
+        if t0 is not None:
+            keep &= (arr[:, 0] >= t0 - epoch) & (arr[:, 0] <= t1 - epoch)
+        return np.hypot(arr[keep, 1], arr[keep, 2])
+
+    def commands_after(self, t: float) -> list[tuple[float, int, int]]:
+        """Commands written to the controller at or after simulated time ``t``."""
+        return [c for c in self.motors.sent if c[0] >= t]
+
+
+def _distance_to_polyline(points: NDArray[np.float64], line: NDArray[np.float64]) -> NDArray[np.float64]:
+    if len(line) < 2:
+        return np.hypot(points[:, 0] - line[0, 0], points[:, 1] - line[0, 1])
+    a = line[:-1]
+    d = line[1:] - a
+    seg = np.maximum((d * d).sum(axis=1), 1e-12)
+    best = np.full(len(points), np.inf)
+    # chunks keep the memory of points × segments bounded
+    for i in range(0, len(points), 2000):
+        p = points[i : i + 2000, None, :]
+        t = np.clip(((p - a) * d).sum(axis=2) / seg, 0.0, 1.0)
+        foot = a + t[..., None] * d
+        best[i : i + 2000] = np.hypot(*(foot - p).transpose(2, 0, 1)).min(axis=1)
+    return best
+
+
+def _scripted_distance(sim: Simulator, px: float, py: float) -> float:
+    """m from (px, py) to the nearest scripted obstacle's outline (the simulator's geometry)."""
+    segs, discs = sim._dynamic(sim.time)
+    best = math.inf
+    if len(discs):
+        best = float(np.min(np.hypot(discs[:, 0] - px, discs[:, 1] - py) - discs[:, 2]))
+    if len(segs):
+        a, b = segs[:, :2], segs[:, 2:]
+        d = b - a
+        t = np.clip(((px - a[:, 0]) * d[:, 0] + (py - a[:, 1]) * d[:, 1]) / np.maximum((d * d).sum(axis=1), 1e-12), 0, 1)
+        best = min(best, float(np.min(np.hypot(a[:, 0] + t * d[:, 0] - px, a[:, 1] + t * d[:, 1] - py))))
+    return best
+
+
+def place_scenario(scenario: Scenario, route: dict[str, Any], start: str | None) -> Scenario:
+    """The scenario with the robot standing where the drive starts, facing along the route.
+
+    ``start`` ``lat,lon`` puts it there, anything else on the route's first waypoint. A scenario
+    with its own ``start`` keeps it. The autopilot is turned off (the drive drives).
+    """
+    from ..routing import parse_place
+
+    if scenario.start is not None:
+        return dataclasses.replace(scenario, autopilot=None)
+    place = parse_place(start) if start is not None else None
+    wps = route["waypoints"]
+    if place is not None and place.kind == "latlon":
+        lat, lon = float(place.lat or 0.0), float(place.lon or 0.0)
+    else:
+        lat, lon = float(wps[0]["lat"]), float(wps[0]["lon"])
+    frame = LocalFrame(lat, lon)
+    heading = scenario.heading
+    if heading is None:
+        xs, ys = frame.to_xy([float(w["lat"]) for w in wps], [float(w["lon"]) for w in wps])
+        xs, ys = np.atleast_1d(xs), np.atleast_1d(ys)
+        far = np.nonzero(np.hypot(xs, ys) > 1.0)[0]
+        k = int(far[0]) if len(far) else len(xs) - 1
+        heading = (90.0 - math.degrees(math.atan2(ys[k], xs[k]))) % 360.0
+    return dataclasses.replace(scenario, start=Position(lat=lat, lon=lon), heading=float(heading), autopilot=None)
+
+
+def run_headless(
+    scenario: Scenario,
+    dest: str,
+    *,
+    routes: RouteSource,
+    start: str | None = None,
+    robot: Robot | None = None,
+    config: DriveConfig | None = None,
+    profile: str | None = None,
+    world: World | None = None,
+    duration: float | None = None,
+    faults: Sequence[Fault] = (),
+    recorder: Any = None,
+    announcer: Announcer | None = None,
+    on_cycle: Callable[[Drive, Simulator], None] | None = None,
+    place_robot: bool = True,
+    keep_truth: bool = False,
+) -> HeadlessResult:
+    """Drive to ``dest`` in the simulator (see the module docstring).
+
+    Parameters
+    ----------
+    scenario
+        The world, the robot's errors, obstacles, the user; without a ``start`` the robot is
+        placed at ``start`` (or the route's first waypoint) facing along the route.
+    dest, start, profile
+        As ``sgd drive --to/--from/--profile``.
+    routes
+        The map (a :class:`~sgd.drive.routes.LocalRoutes` or a :class:`~sgd.drive.routes.ServerRoutes`).
+    duration
+        Simulated seconds at most (default: twice the route's walking time plus a minute).
+    faults
+        Devices failing on the way.
+    recorder
+        A :class:`sgd.drive.record.DriveRecorder` to log everything to.
+    on_cycle
+        Called after each control cycle (tests inspect the drive there).
+
+    Raises
+    ------
+    SgdError
+        What the drive raises (no route, battery refused, no sensor data …), after the wheels stopped.
+    """
+    robot = robot or default_robot()
+    cfg = config or DriveConfig()
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise ParameterError(f"duration: must be > 0 s, got {duration}")
+    wall0 = time.perf_counter()
+    if place_robot:
+        first = routes.route(start if start is not None else _start_of(scenario, world), dest, profile=profile)
+        scenario = place_scenario(scenario, first, start)
+        if start is None:
+            start = None  # the drive finds its position from GPS
+    else:
+        scenario = dataclasses.replace(scenario, autopilot=None)
+    sim = Simulator(scenario, world=world, autopilot=False)
+    epoch = scenario.start_epoch
+    drive_box: list[Drive] = []
+
+    def sink(msg: Message) -> None:
+        if drive_box:
+            drive_box[0].on_message(msg)
+        if recorder is not None:
+            recorder.message(msg, getattr(msg, "t_host", None) or epoch + sim.time)
+
+    motors = SimMotors(sim, timeout_s=robot.limits.command_timeout, sink=sink)
+    drive = Drive(
+        routes=routes,
+        dest=dest,
+        motors=motors,
+        robot=robot,
+        start=start,
+        profile=profile,
+        config=cfg,
+        announcer=announcer,
+        recorder=recorder,
+    )
+    drive_box.append(drive)
+    codecs: dict[str, Codec] = {"gps": NmeaCodec()}
+    from ..sim.devices import encode_reading
+
+    if duration is None:
+        walk = float((drive.route or {}).get("duration_s") or 600.0) if drive.route else 600.0
+        duration = 2.0 * walk + 60.0
+    period = 1.0 / cfg.control_rate
+    trace = Trace()
+    dead: dict[str, Fault] = {}
+    pending_faults = sorted(faults, key=lambda f: f.at)
+    cycle_times: list[float] = []
+    k = 0
+    t_tick = period
+    phase_locked = False
+    try:
+        while sim.time < duration and not drive.finished:
+            while pending_faults and pending_faults[0].at <= t_tick:
+                fault = pending_faults.pop(0)
+                dead[fault.device] = fault
+                if fault.kind == "unplug":
+                    event = DeviceEvent(fault.device, "lost", "unplugged (simulated)", epoch + fault.at)
+                    sink(event)
+                    if fault.device == "motor":
+                        motors.enabled = False
+            readings = sim.run_until(t_tick)
+            touch_at: float | None = None
+            for r in readings:
+                device = r.device
+                if device == "truth":
+                    if keep_truth:
+                        trace.truth.append(r.message)  # type: ignore[arg-type]
+                    continue
+                if device in dead:
+                    continue
+                th = epoch + r.t
+                if device == "gps" and r.detail is not None and r.message.mode >= 2:  # type: ignore[union-attr]
+                    trace.gps_errors.append((r.t, r.detail.error_east, r.detail.error_north, float(r.message.status or 0)))  # type: ignore[union-attr]
+                if device == "lidar":
+                    assert isinstance(r.message, LidarScan)
+                    if recorder is not None:
+                        recorder.raw("lidar", encode_reading(r), th)
+                    sink(r.message)
+                    continue
+                if isinstance(r.message, WheelCommand):
+                    continue
+                if recorder is not None:
+                    recorder.raw(device, encode_reading(r), th)
+                if device in codecs:
+                    # the receiver's bytes through the driver's decoder: gpsd-like fixes, GST
+                    for msg in codecs[device].feed(encode_reading(r), th):
+                        sink(msg)
+                else:
+                    sink(r.message)  # the line protocols decode to exactly these messages
+                if device == "touch":
+                    touch_at = r.t
+            c0 = time.perf_counter()
+            drive.cycle(epoch + t_tick)
+            cycle_times.append(time.perf_counter() - c0)
+            if k % 2 == 0:
+                motors.tick()
+            _trace(trace, drive, sim)
+            if on_cycle is not None:
+                on_cycle(drive, sim)
+            k += 1
+            if not phase_locked and touch_at is not None:
+                # run the cycle in step with the touch readings from now on
+                phase_locked = True
+                t_tick = touch_at + period * max(1, math.ceil((t_tick - touch_at) / period + 1e-9))
+            else:
+                t_tick += period
+    finally:
+        motors.stop_now()
+        if recorder is not None:
+            recorder.finish(epoch + sim.time)
+    return HeadlessResult(drive, trace, sim, motors, time.perf_counter() - wall0, np.asarray(cycle_times))
+
+
+def _start_of(scenario: Scenario, world: World | None) -> tuple[float, float]:
+    """The scenario's own start as (lat, lon) (when ``start`` is not given to the drive)."""
+    if scenario.start is None:
+        raise ParameterError("start: give the drive a start (--from) or the scenario a start position")
+    sim = Simulator(dataclasses.replace(scenario, autopilot=None), world=world, autopilot=False)
+    t = sim.truth()
+    return (t.lat, t.lon)
+
+
+def _trace(trace: Trace, drive: Drive, sim: Simulator) -> None:
+    trace.t.append(sim.time)
+    trace.true_x.append(sim.x)
+    trace.true_y.append(sim.y)
+    trace.true_yaw.append(sim.yaw)
+    trace.speed.append(sim.speed)
+    est = drive.estimate
+    trace.est_x.append(est.x if est is not None else math.nan)
+    trace.est_y.append(est.y if est is not None else math.nan)
+    d = drive.last_decision
+    trace.v_cmd.append(d.v if d is not None else 0.0)
+    trace.w_cmd.append(d.yaw_rate if d is not None else 0.0)
+    trace.level.append(d.active_level if d is not None else 9)
+    trace.wheels.append(drive.last_wheels)
+    trace.route_index.append(len(drive.routes_taken) - 1)
+    ob = drive.lidar.obstacle
+    trace.obstacle_ahead.append(ob.distance if ob is not None else math.inf)
+    lx, ly = sim.scenario.lidar.position[0], sim.scenario.lidar.position[1]
+    c, s = math.cos(sim.yaw), math.sin(sim.yaw)
+    trace.scripted_distance.append(
+        _scripted_distance(sim, sim.x + lx * c - ly * s, sim.y + lx * s + ly * c) if sim.obstacles else math.inf
+    )
+    trace.state.append(drive.state)
