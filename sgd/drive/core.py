@@ -139,7 +139,7 @@ class DriveConfig:
 
     control_rate: float = 20.0
     clear_ahead: float = 1.5
-    arrive_blocked: float = 1.5
+    arrive_blocked: float = 2.5
     follower: FollowerConfig = field(default_factory=FollowerConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     filter: FilterConfig | None = None
@@ -294,6 +294,8 @@ class Drive:
         self._soc_end: float | None = None
         self._odom_last: tuple[float, float] | None = None
         self._scans_seen = 0
+        self._kept_clear_at = -math.inf
+        self._steer_cache: tuple[tuple[int, bool], tuple[float, float] | None] | None = None
         self._route_offsets: np.ndarray = np.zeros(0)
         self._route_surfaces: list[str] = []
         self._route_slopes: list[float] = []
@@ -445,6 +447,8 @@ class Drive:
         self._take_messages()
         est = self.localizer.step(now) if self.localizer is not None else None
         self.estimate = est
+        if est is not None:
+            self.lidar.set_odom_pose(*est.odom)
         if est is not None and self.recorder is not None and self.frame is not None:
             lat, lon = self.frame.to_latlon(est.x, est.y)
             self.recorder.estimate(est, float(lat), float(lon))
@@ -454,13 +458,15 @@ class Drive:
         wheels = (0, 0)
         decision: Decision
         if self.state == "driving" and est is not None and self.follower is not None:
-            if self.lidar.scans != self._scans_seen:
-                # a new scan: choose how to pass what is near the path
+            if self.lidar.scans != self._scans_seen and now - self._kept_clear_at >= 0.2:
+                # a new scan (at most 5 a second: the offset moves slowly anyway): how to pass what is near the path
                 self._scans_seen = self.lidar.scans
+                self._kept_clear_at = now
                 pts = self.lidar.points(self.config.follower.offset_window + 1.5)
                 c, s = math.cos(est.yaw), math.sin(est.yaw)
                 world = np.column_stack([est.x + pts[:, 0] * c - pts[:, 1] * s, est.y + pts[:, 0] * s + pts[:, 1] * c])
                 self.follower.keep_clear(world)
+            self.lidar.set_path(self._path_ahead(est))
             follow = self._steer_clear(self.follower.command(est.x, est.y, est.yaw, dt=dt))
             self.last_follow = follow
             decision = self._arbitrate(now, follow)
@@ -498,6 +504,17 @@ class Drive:
         self.last_wheels = (cmd.right, cmd.left)
         return self.last_wheels
 
+    def _path_ahead(self, est: Estimate) -> np.ndarray | None:
+        """The next 12 m of the path (with the offset) in base_footprint, 1 m apart, for the lidar layer."""
+        f = self.follower
+        if f is None:
+            return None
+        s0 = f.progress
+        pts = f.points_at(s0 + np.arange(-0.5, 12.5, 1.0), offset=f.offset)
+        c, s = math.cos(est.yaw), math.sin(est.yaw)
+        dx, dy = pts[:, 0] - est.x, pts[:, 1] - est.y
+        return np.column_stack([dx * c + dy * s, -dx * s + dy * c])
+
     def _goal_blocked(self, follow: FollowCommand, decision: Decision) -> str | None:
         """Whether the robot stands in front of its destination and may not go nearer.
 
@@ -533,6 +550,31 @@ class Drive:
             return follow
         if follow.rotating and self.lidar.rotation_clear:
             return follow
+        if self.lidar.moving_near(4.0):
+            return follow  # never squeeze past something that moves: wait for it
+        assert self.follower is not None
+        # one search per scan: between scans nothing new is known; when the last found no free
+        # circle, one every half second (a robot held by a parked car need not search at 15 Hz)
+        key = (self.lidar.scans, follow.rotating)
+        if (
+            self._steer_cache is not None
+            and self._steer_cache[1] is None
+            and self._steer_cache[0][1] == follow.rotating
+            and self.lidar.scans - self._steer_cache[0][0] < 8
+        ):
+            return follow
+        if self._steer_cache is not None and self._steer_cache[0] == key:
+            choice = self._steer_cache[1]
+            if choice is None:
+                return follow
+            kappa, v_max = choice
+            v = min(follow.v if not follow.rotating else v_max, v_max)
+            return dataclasses.replace(follow, v=v, curvature=kappa, yaw_rate=v * kappa, rotating=False)
+        chosen = self._steer_search(follow)
+        self._steer_cache = (key, None if chosen is follow else (chosen.curvature, chosen.v))
+        return chosen
+
+    def _steer_search(self, follow: FollowCommand) -> FollowCommand:
         assert self.follower is not None
         lim = self.robot.limits
         creep = self.config.follower.min_speed
@@ -548,17 +590,26 @@ class Drive:
             candidates += [self.follower.curvature_towards(est.x, est.y, est.yaw, la) for la in (2.0, 3.0, 4.0, 5.0)]
         grid = np.round(np.arange(-1.0, 1.0001, 0.1), 2)
         candidates += sorted(grid.tolist(), key=lambda k: (abs(k - base), k))
+        limit = self.config.follower.max_offset
+
+        def stays_near(kappa: float) -> bool:
+            # where the circle takes the robot in 1.5 m, sideways of the path: within max_offset
+            # (a way round an obstacle that leaves the path — onto the grass — is no way)
+            ell = 1.5
+            lateral = follow.cross_track + ell * math.sin(-follow.heading_error) + kappa * ell * ell / 2.0
+            return abs(lateral) <= limit or abs(lateral) < abs(follow.cross_track)
+
         if not follow.rotating:
             for kappa in candidates:
                 v = min(follow.v, lim.max_yaw_rate / abs(kappa)) if abs(kappa) > 1e-9 else follow.v
-                if self.lidar.distance_on(kappa) > self.lidar.stop_distance + self.config.clear_ahead:
+                if stays_near(kappa) and self.lidar.distance_on(kappa) > self.lidar.stop_distance + self.config.clear_ahead:
                     return dataclasses.replace(follow, v=v, curvature=kappa, yaw_rate=v * kappa, rotating=False)
         self.lidar.set_motion(base, creep, self.follower.speed_limit)
         tight = self.lidar.stop_distance + 0.3
         sign = 1.0 if base >= 0 else -1.0
         for kappa in candidates + [sign * 1.5, sign * 2.0, -sign * 1.5, -sign * 2.0]:
             v = min(creep, lim.max_yaw_rate / abs(kappa)) if abs(kappa) > 1e-9 else creep
-            if self.lidar.distance_on(kappa) > tight:
+            if stays_near(kappa) and self.lidar.distance_on(kappa) > tight:
                 return dataclasses.replace(follow, v=v, curvature=kappa, yaw_rate=v * kappa, rotating=False)
         return follow
 
@@ -726,6 +777,7 @@ class Drive:
                 self.recorder.obstacle(now, record)
             self.announcer.say(now, "There is no other way. Waiting for the way to clear.", kind="drive")
             self._next_replan_try = now + self.config.block_time
+            self.replans += 1  # an attempt all the same: the drive gives up after max_replans
             return
         if self.recorder is not None:
             self.recorder.obstacle(now, record)

@@ -28,9 +28,9 @@ accelerometer knock (sett) that is improbable under the current estimate is reje
 filter that rejects GPS for ``gps_reset_after`` fixes in a row widens its position covariance
 so that it can lock on again instead of drifting away on dead reckoning for ever.
 
-Two filters run side by side, as REP 105 asks (:class:`Localizer`): the *odom* filter fuses
-odometry and IMU only — its pose is continuous, never jumps, and drifts — and the *map* filter
-adds GPS. ``map → odom`` is the transform between the two poses.
+The frames of REP 105 (:class:`Localizer`): the filter's pose is the *map* pose (GPS makes it
+jump); the *odom* pose is the filter's fused speed and yaw rate integrated — continuous, never
+jumping, drifting, as REP 105 asks of it — and ``map → odom`` the transform between the two.
 """
 
 from __future__ import annotations
@@ -567,9 +567,9 @@ class Estimate:
     """The localisation at time ``t``.
 
     ``x, y, yaw`` in the map frame (the local metric frame; yaw ENU), ``v``, ``yaw_rate``,
-    ``accel``; ``cov`` the 3×3 covariance of (x, y, yaw); ``odom`` the continuous pose of the
-    odom filter (x, y, yaw in the odom frame); ``map_to_odom`` (x, y, yaw) the transform
-    between them (REP 105).
+    ``accel``; ``cov`` the 3×3 covariance of (x, y, yaw); ``odom`` the continuous pose in the
+    odom frame (x, y, yaw: the fused motion integrated from the start); ``map_to_odom``
+    (x, y, yaw) the transform between them (REP 105).
     """
 
     t: float
@@ -620,13 +620,13 @@ def _compose_map_to_odom(map_pose: Sequence[float], odom_pose: Sequence[float]) 
 
 @dataclass
 class Localizer:
-    """The odom and the map filter, fed with measurements, stepped by the caller's clock.
+    """The filter and its frames, fed with measurements, stepped by the caller's clock.
 
     Use :meth:`add` for every measurement as it comes and :meth:`step` once per cycle: it
     averages the cycle's IMU samples, applies all measurements in time order and predicts
-    both filters to the cycle's time. The filters start when the first IMU heading is there
-    (the initial heading, as in the thesis) and — for the map filter — a position: the
-    ``prior`` (x, y, variance) when given, else the first GPS fix.
+    the filter to the cycle's time. It starts when the first IMU heading is there (the
+    initial heading, as in the thesis) and a position: the ``prior`` (x, y, variance) when
+    given, else the first GPS fix.
 
     Parameters
     ----------
@@ -647,7 +647,11 @@ class Localizer:
 
     def __post_init__(self) -> None:
         self.map = PoseFilter(self.config, use_gps=self.gps)
-        self.odom = PoseFilter(self.config, use_gps=False)
+        # The odom frame needs no filter of its own: the map filter's fused speed and yaw rate,
+        # integrated, give a pose that is continuous (never jumps with a GPS fix) and drifts —
+        # what REP 105 asks of odom — at half the cost of a second filter.
+        self._odom_pose: tuple[float, float, float] | None = None
+        self._odom_t: float | None = None
         self._pending: list[Measurement] = []
         self._imu = ImuAverager()
         self._yaw0: tuple[float, float] | None = None  # (t, yaw) of the first IMU heading
@@ -657,6 +661,21 @@ class Localizer:
     @property
     def initialized(self) -> bool:
         return self.map.initialized
+
+    def _integrate_odom(self, s: NDArray[np.float64], t: float) -> tuple[float, float, float]:
+        """The odom pose at ``t``: the fused speed and yaw rate integrated since the start."""
+        if self._odom_pose is None or self._odom_t is None:
+            # the odom frame starts where the robot starts, with the IMU's heading
+            yaw0 = self._yaw0[1] if self._yaw0 is not None else float(s[_YAW])
+            self._odom_pose, self._odom_t = (0.0, 0.0, yaw0), t
+            return self._odom_pose
+        dt = max(t - self._odom_t, 0.0)
+        x, y, yaw = self._odom_pose
+        mid = yaw + 0.5 * float(s[_W]) * dt
+        x += float(s[_V]) * math.cos(mid) * dt
+        y += float(s[_V]) * math.sin(mid) * dt
+        self._odom_pose, self._odom_t = (x, y, wrap_angle(yaw + float(s[_W]) * dt)), t
+        return self._odom_pose
 
     def add(self, m: Measurement) -> None:
         """Queue a measurement for the next :meth:`step`."""
@@ -673,7 +692,6 @@ class Localizer:
         if isinstance(m, ImuMeasurement) and m.yaw is not None and self._yaw0 is None:
             self._yaw0 = (m.t, m.yaw)
             var_yaw = max(m.var_yaw, 1e-6)
-            self.odom.initialize(m.t, x=0.0, y=0.0, yaw=m.yaw, position_variance=1e-6, yaw_variance=var_yaw)
             if self.prior is not None:
                 px, py, pvar = self.prior
                 self.map.initialize(m.t, x=px, y=py, yaw=m.yaw, position_variance=pvar, yaw_variance=var_yaw)
@@ -691,20 +709,20 @@ class Localizer:
                 y=y,
                 yaw=yaw,
                 position_variance=max(g.var_east, g.var_north),
-                yaw_variance=max(self.odom.covariance[_YAW, _YAW], 1e-6),
+                yaw_variance=max(self.config.initial_variance[_YAW], 1e-6),
             )
 
     def _apply(self, m: Measurement) -> None:
         self._start(m)
-        for f in (self.odom, self.map):
-            if not f.initialized or m.t < f.t - 1.0:  # type: ignore[operator]
-                continue  # before the start, or hopelessly late
-            if isinstance(m, OdomMeasurement):
-                f.update_odom(m)
-            elif isinstance(m, ImuMeasurement):
-                f.update_imu(m)
-            elif f.use_gps:
-                f.update_gps(m)
+        f = self.map
+        if not f.initialized or m.t < f.t - 1.0:  # type: ignore[operator]
+            return  # before the start, or hopelessly late
+        if isinstance(m, OdomMeasurement):
+            f.update_odom(m)
+        elif isinstance(m, ImuMeasurement):
+            f.update_imu(m)
+        elif f.use_gps:
+            f.update_gps(m)
 
     def step(self, t: float) -> Estimate | None:
         """Apply what was added, predict to ``t`` and return the estimate (``None`` until started).
@@ -722,11 +740,9 @@ class Localizer:
             self._apply(m)
         if not self.map.initialized:
             return None
-        for f in (self.odom, self.map):
-            if f.initialized:
-                f.predict_to(t)
+        self.map.predict_to(t)
         s = self.map.state
-        o = self.odom.state if self.odom.initialized else np.zeros(_N)
+        o = self._integrate_odom(s, t)
         p = self.map.covariance
         cov = tuple(tuple(float(p[i, j]) for j in range(3)) for i in range(3))
         est = Estimate(
@@ -738,8 +754,8 @@ class Localizer:
             yaw_rate=float(s[_W]),
             accel=float(s[_A]),
             cov=cov,  # type: ignore[arg-type]
-            odom=(float(o[_X]), float(o[_Y]), float(o[_YAW])),
-            map_to_odom=_compose_map_to_odom(s[:3], o[:3]),
+            odom=o,
+            map_to_odom=_compose_map_to_odom(s[:3], o),
             gps_accepted=self.map.accepted["gps"],
             gps_rejected=self.map.rejected["gps"],
             heading_bias=float(s[_B]),

@@ -260,11 +260,22 @@ class PathFollower:
     def point_at(self, s: float, *, offset: float = 0.0) -> NDArray[np.float64]:
         """The path point ``s`` metres from the start (clamped to the ends), ``offset`` m to its left."""
         s = min(max(s, 0.0), self.length)
-        k = int(np.clip(np.searchsorted(self.cum, s, side="right") - 1, 0, len(self.path) - 2))
+        k = min(max(int(np.searchsorted(self.cum, s, side="right")) - 1, 0), len(self.path) - 2)
         leg = self.cum[k + 1] - self.cum[k]
         f = 0.0 if leg <= 0 else (s - self.cum[k]) / leg
         point = self.path[k] + f * (self.path[k + 1] - self.path[k])
         return point + offset * self._normal[k] if offset else point
+
+    def points_at(self, s: NDArray[np.float64], *, offset: float = 0.0) -> NDArray[np.float64]:
+        """The path points at the distances ``s`` (clamped), ``offset`` m to their left (vectorised)."""
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        x = np.interp(s, self.cum, self.path[:, 0])
+        y = np.interp(s, self.cum, self.path[:, 1])
+        out = np.column_stack([x, y])
+        if offset:
+            k = np.clip(np.searchsorted(self.cum, s, side="right") - 1, 0, len(self.path) - 2)
+            out += offset * self._normal[k]
+        return out
 
     def keep_clear(self, points: NDArray[np.float64]) -> float:
         """Choose the sideways offset that passes the objects at ``points`` (n × 2, map frame).
@@ -282,7 +293,7 @@ class PathFollower:
             self.offset_target = 0.0
             return 0.0
         s0 = self.progress
-        k0 = int(np.clip(np.searchsorted(self.cum, s0 - 0.5, side="right") - 1, 0, len(self.path) - 2))
+        k0 = min(max(int(np.searchsorted(self.cum, s0 - 0.5, side="right")) - 1, 0), len(self.path) - 2)
         k1 = int(min(np.searchsorted(self.cum, s0 + cfg.offset_window + 0.5, side="right"), len(self.path) - 1))
         # the window's path in legs of about 1 m (the offset is chosen in 5 cm steps: plenty)
         idx = np.unique(np.concatenate([np.arange(k0, k1, 4), [k1]]))
@@ -302,7 +313,7 @@ class PathFollower:
             self.offset_target = 0.0
             return 0.0
         rel = points[:, None, :] - a[None, :, :]  # points × segments × 2
-        t = np.clip(np.einsum("psk,sk->ps", rel, d), 0.0, legs[None, :])
+        t = np.minimum(np.maximum(np.einsum("psk,sk->ps", rel, d), 0.0), legs[None, :])
         foot = a[None, :, :] + t[..., None] * d[None, :, :]
         dist = np.hypot(*(points[:, None, :] - foot).transpose(2, 0, 1))
         j = np.argmin(dist, axis=1)
@@ -335,7 +346,7 @@ class PathFollower:
         d = self._seg_dir[back:k1]
         legs = self.cum[back + 1 : k1 + 1] - self.cum[back:k1]
         rel = np.array([x, y]) - a
-        t = np.clip(np.einsum("ij,ij->i", rel, d), 0.0, legs)
+        t = np.minimum(np.maximum(np.einsum("ij,ij->i", rel, d), 0.0), legs)
         foot = a + d * t[:, None]
         dist = np.hypot(foot[:, 0] - x, foot[:, 1] - y)
         i = int(np.argmin(dist))

@@ -113,6 +113,7 @@ class Trace:
     route_index: list[int] = field(default_factory=list)
     obstacle_ahead: list[float] = field(default_factory=list)  # the lidar layer's distance (inf: none)
     scripted_distance: list[float] = field(default_factory=list)  # m from the lidar to the nearest scripted obstacle
+    scripted_in_way: list[float] = field(default_factory=list)  # m ahead of the lidar to one in the robot's way
     state: list[str] = field(default_factory=list)
     #: GPS fixes: (t, error east, error north, quality) of the receiver (the simulator's truth).
     gps_errors: list[tuple[float, float, float, float]] = field(default_factory=list)
@@ -216,6 +217,30 @@ def _distance_to_polyline(points: NDArray[np.float64], line: NDArray[np.float64]
     return best
 
 
+def _scripted_in_way(sim: Simulator, half_width: float) -> float:
+    """m from the lidar to the nearest scripted obstacle straight ahead within ``half_width`` of
+    the robot's centre line (the truth of "an obstacle in the way"; inf: none)."""
+    segs, discs = sim._dynamic(sim.time)
+    pts: list[NDArray[np.float64]] = []
+    if len(discs):
+        ang = np.linspace(0.0, 2 * math.pi, 24, endpoint=False)
+        for x, y, r in discs:
+            pts.append(np.column_stack([x + r * np.cos(ang), y + r * np.sin(ang)]))
+    for x1, y1, x2, y2 in segs:
+        n = max(2, int(math.hypot(x2 - x1, y2 - y1) / 0.05) + 1)
+        f = np.linspace(0.0, 1.0, n)
+        pts.append(np.column_stack([x1 + f * (x2 - x1), y1 + f * (y2 - y1)]))
+    if not pts:
+        return math.inf
+    p = np.vstack(pts)
+    c, s = math.cos(sim.yaw), math.sin(sim.yaw)
+    dx, dy = p[:, 0] - sim.x, p[:, 1] - sim.y
+    ahead, side = dx * c + dy * s, -dx * s + dy * c
+    lx = sim.scenario.lidar.position[0]
+    sel = (np.abs(side) <= half_width) & (ahead >= lx)
+    return float((ahead[sel] - lx).min()) if sel.any() else math.inf
+
+
 def _scripted_distance(sim: Simulator, px: float, py: float) -> float:
     """m from (px, py) to the nearest scripted obstacle's outline (the simulator's geometry)."""
     segs, discs = sim._dynamic(sim.time)
@@ -272,6 +297,7 @@ def run_headless(
     recorder: Any = None,
     announcer: Announcer | None = None,
     on_cycle: Callable[[Drive, Simulator], None] | None = None,
+    stop_when: Callable[[Drive, Simulator], bool] | None = None,
     place_robot: bool = True,
     keep_truth: bool = False,
 ) -> HeadlessResult:
@@ -294,6 +320,8 @@ def run_headless(
         A :class:`sgd.drive.record.DriveRecorder` to log everything to.
     on_cycle
         Called after each control cycle (tests inspect the drive there).
+    stop_when
+        Ends the run early when it returns true (after a cycle; the wheels are stopped).
 
     Raises
     ------
@@ -398,6 +426,8 @@ def run_headless(
             _trace(trace, drive, sim)
             if on_cycle is not None:
                 on_cycle(drive, sim)
+            if stop_when is not None and stop_when(drive, sim):
+                break
             k += 1
             if not phase_locked and touch_at is not None:
                 # run the cycle in step with the touch readings from now on
@@ -443,4 +473,5 @@ def _trace(trace: Trace, drive: Drive, sim: Simulator) -> None:
     trace.scripted_distance.append(
         _scripted_distance(sim, sim.x + lx * c - ly * s, sim.y + lx * s + ly * c) if sim.obstacles else math.inf
     )
+    trace.scripted_in_way.append(_scripted_in_way(sim, drive.lidar.body_half_width + 0.05) if sim.obstacles else math.inf)
     trace.state.append(drive.state)

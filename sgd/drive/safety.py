@@ -47,16 +47,21 @@ within the circle the robot's front corners sweep (plus ``sweep_margin``).
 
 **The speed near an obstacle.** With d the distance from the lidar along the corridor and
 d_stop = safety distance + ``stop_margin``: stop when d ≤ d_stop; below 10 m the speed is
-at most v_ref·clamp((d − d_stop)/(10 − d_stop), creep, 1) and at most the speed from which the
+at most v_ref·(c + (1 − c)·(d − d_stop)/(10 − d_stop)) — falling from the walking speed at
+10 m to ``creep`` (c = ½ of it) at the stop distance — and at most the speed from which the
 robot stops in d − d_stop with the reaction time ``reaction_time`` (control cycle, scan period,
-the motors' lag) and deceleration ``limits.max_accel``.
+the motors' lag) and deceleration ``limits.max_accel``. Something moving within
+``moving_slow`` (4 m) in front holds the robot to the creep speed, and what moves gets
+``moving_margin`` more room in the corridor: a pedestrian may step into the way.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -99,16 +104,23 @@ class SafetyConfig:
     stop_margin: float = 0.30  # m beyond the safety distance where the robot stops
     resume_margin: float = 0.30  # m the obstacle must be beyond the stop distance to resume
     resume_clear: float = 1.0  # s the way must stay clear before the robot resumes
-    creep: float = 0.30  # of the reference speed: the slowest approach speed before the braking curve
+    creep: float = 0.50  # of the reference speed: the slowest approach speed before the braking curve
     reaction_time: float = 0.40  # s from a scan to the wheels slowing (cycle + scan + motor lag)
     corridor_margin: float = 0.12  # m beyond half the robot's width, at the reference speed
     min_margin: float = 0.05  # m beyond it at a walk's slowest (passing a gate, a bollard)
     sweep_margin: float = 0.10  # m beyond the front corners' circle when turning on the spot
     cluster_gap: float = 0.15  # m of range jump that separates two objects
+    moving_margin: float = 1.0  # m more room given to what moves (a pedestrian walks into the way)
+    moving_after: float = 0.5  # s: an echo with no echo this long ago within moving_shift is moving
+    moving_shift: float = 0.25  # m
+    moving_slow: float = 4.0  # m: something moving this close in front holds the robot to the creep speed
     max_range: float = 25.0  # m, the TiM571's
 
     def __post_init__(self) -> None:
         for f in (
+            "moving_slow",
+            "moving_after",
+            "moving_shift",
             "touch_timeout",
             "laser_timeout",
             "lidar_timeout",
@@ -123,7 +135,7 @@ class SafetyConfig:
             value = getattr(self, f)
             if not (math.isfinite(value) and value > 0):
                 raise ParameterError(f"safety.{f}: must be > 0, got {value}")
-        for f in ("stop_margin", "resume_margin", "corridor_margin", "min_margin", "sweep_margin"):
+        for f in ("stop_margin", "resume_margin", "corridor_margin", "min_margin", "sweep_margin", "moving_margin"):
             value = getattr(self, f)
             if not (math.isfinite(value) and value >= 0):
                 raise ParameterError(f"safety.{f}: must be ≥ 0, got {value}")
@@ -293,6 +305,12 @@ class LidarLayer:
         self._clear_since: float | None = None
         self._curvature = 0.0
         self._sweep = False
+        self._path: NDArray[np.float64] | None = None
+        self._current_path: Obstacle | None = None
+        self._previous_path: Obstacle | None = None
+        self._pose = (0.0, 0.0, 0.0)  # odom pose (the drive's) when the next scan comes
+        self._clouds: deque[tuple[float, NDArray[np.float64], Any]] = deque()
+        self._moving = np.zeros(0, dtype=bool)
         self._echoes: tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] = (
             np.zeros(0, dtype=np.int64),
             np.zeros(0),
@@ -332,9 +350,49 @@ class LidarLayer:
         beam = np.nonzero((ranges > 0.05) & (ranges <= self.slow_distance + 4.0))[0]
         rr = ranges[beam]
         self._echoes = (beam, rr, self.mount[0] + rr * self._cos[beam], self.mount[1] + rr * self._sin[beam])
-        # Each scan is judged once, in the corridor of the latest command's circle.
+        self._moving = self._classify(t)
+        # Each scan is judged once: in the corridor of the latest command's circle (to stop),
+        # and along the path ahead (to slow down early).
         self._previous, self._current = self._current, self._nearest(self._curvature)
+        self._previous_path, self._current_path = self._current_path, self._on_path()
         self._sweep = self._sweep_clear()
+
+    def set_odom_pose(self, x: float, y: float, yaw: float) -> None:
+        """The robot's pose in the (continuous) odom frame: to tell moving objects from standing ones."""
+        self._pose = (x, y, yaw)
+
+    def _classify(self, t: float) -> NDArray[np.bool_]:
+        """Which echoes move: nothing stood within ``moving_shift`` of them ``moving_after`` s ago.
+
+        The scans are compared in the odom frame, which is continuous: the robot's own motion
+        cancels out. A wall or a parked car is where it was; a pedestrian is not.
+        """
+        from scipy.spatial import cKDTree
+
+        _beam, r, px, py = self._echoes
+        near = r <= self.config.moving_slow + 2.0  # what moves farther away does not matter yet
+        x, y, yaw = self._pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        cloud = np.column_stack([x + px[near] * c - py[near] * s, y + px[near] * s + py[near] * c])
+        cfg = self.config
+        while len(self._clouds) > 1 and t - self._clouds[1][0] >= cfg.moving_after:
+            self._clouds.popleft()  # keep the newest cloud that is old enough
+        moving = np.zeros(len(r), dtype=bool)
+        if self._clouds and t - self._clouds[0][0] >= cfg.moving_after and len(self._clouds[0][1]) and len(cloud):
+            t0, old, tree = self._clouds[0]
+            if tree is None:  # built once: a cloud is the reference for several scans
+                tree = cKDTree(old)
+                self._clouds[0] = (t0, old, tree)
+            gap, _ = tree.query(cloud, distance_upper_bound=cfg.moving_shift)
+            moving[np.nonzero(near)[0]] = ~np.isfinite(gap)
+        if not self._clouds or t - self._clouds[-1][0] >= 0.2:
+            self._clouds.append((t, cloud, None))
+        return moving
+
+    def moving_near(self, distance: float) -> bool:
+        """Whether something moving is within ``distance`` m of the lidar, in front of the robot."""
+        _beam, r, px, _py = self._echoes
+        return bool(np.any(self._moving & (r <= distance) & (px >= 0.0)))
 
     # -- the corridor -----------------------------------------------------------------------------
 
@@ -343,7 +401,10 @@ class LidarLayer:
         beam, r, px, py = self._echoes
         if beam.size == 0:
             return None
-        half = self.body_half_width + self.margin
+        # what moves gets more room: it may walk into the way before the robot is past
+        extra = np.where(self._moving, self.config.moving_margin, 0.0) if len(self._moving) == len(px) else 0.0
+        margin = self.margin + extra
+        half = self.body_half_width + margin
         if abs(curvature) < 1e-4:
             along = px
             inside = (np.abs(py) <= half) & (along >= 0.0)
@@ -357,12 +418,16 @@ class LidarLayer:
             along = r_abs * theta
             # the band the body sweeps: the inner side's wheel track, the outer front corner's circle
             inner = r_abs - half
-            outer = math.hypot(r_abs + self.body_half_width, self.front) + self.margin
+            outer = math.hypot(r_abs + self.body_half_width, self.front) + margin
             inside = (rho >= inner) & (rho <= outer) & (theta >= 0.0) & (theta <= math.pi)
         distance = along - self.mount[0]
-        sel = np.nonzero(inside & (distance <= self.slow_distance + 2.0))[0]
+        return self._objects(np.nonzero(inside & (distance <= self.slow_distance + 2.0))[0], distance)
+
+    def _objects(self, sel: NDArray[np.int64], distance: NDArray[np.float64]) -> Obstacle | None:
+        """The nearest object among the echoes ``sel`` (``distance`` per echo) that passes the beam rule."""
         if sel.size == 0:
             return None
+        beam, r, px, py = self._echoes
         idx = beam[sel]
         # clusters: runs of consecutive beams whose ranges do not jump
         breaks = np.nonzero((np.diff(idx) > 1) | (np.abs(np.diff(r[sel])) > self.config.cluster_gap))[0] + 1
@@ -376,6 +441,42 @@ class LidarLayer:
             if best is None or d < best.distance:
                 best = Obstacle(d, (float(px[j]), float(py[j])), len(run), rmin, self._scan_t)
         return best
+
+    def _on_path(self) -> Obstacle | None:
+        """The nearest object on the path ahead (the follower's, in base_footprint) in this scan."""
+        path = self._path
+        beam, r, px, py = self._echoes
+        if path is None or len(path) < 2 or beam.size == 0:
+            return None
+        # only echoes near the path's box can be near the path
+        reach = self.body_half_width + self.margin + self.config.moving_margin
+        lo, hi = path.min(axis=0) - reach, path.max(axis=0) + reach
+        box = np.nonzero((px >= lo[0]) & (px <= hi[0]) & (py >= lo[1]) & (py <= hi[1]))[0]
+        if box.size == 0:
+            return None
+        a = path[:-1]
+        seg = np.diff(path, axis=0)
+        legs = np.hypot(seg[:, 0], seg[:, 1])
+        d = seg / np.maximum(legs, 1e-9)[:, None]
+        cum = np.concatenate([[0.0], np.cumsum(legs)])
+        pts = np.column_stack([px[box], py[box]])
+        rel = pts[:, None, :] - a[None, :, :]
+        t = np.minimum(np.maximum(np.einsum("psk,sk->ps", rel, d), 0.0), legs[None, :])
+        gap = np.hypot(*(rel - t[..., None] * d[None, :, :]).transpose(2, 0, 1))
+        j = np.argmin(gap, axis=1)
+        rows = np.arange(len(pts))
+        along = cum[j] + t[rows, j]
+        # along the path from where the lidar is on it
+        rel0 = np.array(self.mount) - a
+        t0 = np.minimum(np.maximum((rel0 * d).sum(axis=1), 0.0), legs)
+        k0 = int(np.argmin(np.hypot(*(rel0 - t0[:, None] * d).T)))
+        distance = along - (cum[k0] + t0[k0])
+        moving = self._moving[box] if len(self._moving) == len(px) else np.zeros(len(box), dtype=bool)
+        extra = np.where(moving, self.config.moving_margin, 0.0)
+        inside = (gap[rows, j] <= self.body_half_width + self.margin + extra) & (distance >= 0.0) & (distance <= self.slow_distance + 2.0)
+        full = np.full(len(px), np.inf)
+        full[box] = distance
+        return self._objects(box[inside], full)
 
     def distance_on(self, curvature: float) -> float:
         """m from the lidar to the nearest object on the circle of ``curvature`` in the last scan (inf: none)."""
@@ -405,10 +506,16 @@ class LidarLayer:
             return 0.0
         if distance >= self.slow_distance:
             return _INF
-        ramp = v_ref * min(1.0, max(cfg.creep, avail / (self.slow_distance - self.stop_distance)))
+        share = min(1.0, avail / (self.slow_distance - self.stop_distance))
+        ramp = v_ref * (cfg.creep + (1.0 - cfg.creep) * share)
         a, tr = self.decel, cfg.reaction_time
         brake = a * (-tr + math.sqrt(tr * tr + 2.0 * avail / a))
         return min(ramp, brake)
+
+    def set_path(self, path: NDArray[np.float64] | None) -> None:
+        """The path ahead as the follower will drive it, in base_footprint (n × 2, m), for slowing
+        down early: the circle steered now says little about where the robot will be in 10 m."""
+        self._path = path
 
     def set_motion(self, curvature: float, v: float, v_ref: float) -> None:
         """The circle and speed the robot is about to drive: the corridor the next scans are judged in."""
@@ -425,14 +532,11 @@ class LidarLayer:
             return _stale(2, self.name, "lidar", self.watch.age(now))
         self.set_motion(0.0 if rotating else curvature, v_ref if v is None else v, v_ref)
         rotate = self._sweep
-        current, previous = self._current, self._previous
-        # seen in two consecutive scans: the farther of the two sightings counts
-        if current is not None and previous is not None:
-            seen = current if current.distance >= previous.distance else replace(previous, t=current.t)
-        else:
-            seen = None
-        self.obstacle = seen
+        seen = _twice(self._current, self._previous)
+        ahead = _twice(self._current_path, self._previous_path)
+        self.obstacle = seen if seen is not None else ahead
         d = seen.distance if seen is not None else _INF
+        d_slow = min(d, ahead.distance if ahead is not None else _INF)
         if rotating:
             # on the spot only the swept circle matters
             return Verdict(2, self.name, rotate=rotate, reason="" if rotate else "something within the turning circle")
@@ -452,9 +556,15 @@ class LidarLayer:
                 return Verdict(
                     2, self.name, stop=True, factor=0.0, rotate=rotate, reason=f"waiting for the way to clear ({d:.2f} m)"
                 )
-        cap = self.speed_cap(d, v_ref)
+        # slowing: for what is on the circle or on the path; stopping (above) only for the circle
+        cap = self.speed_cap(d_slow, v_ref) if d_slow > self.stop_distance else self.speed_cap(d, v_ref)
+        if self.moving_near(self.config.moving_slow):
+            # someone walking close by may step into the way: slow enough to stop in time
+            slow = self.config.creep * v_ref
+            if slow < cap:
+                return Verdict(2, self.name, speed_cap=slow, rotate=rotate, reason="someone moving close by")
         if math.isfinite(cap):
-            return Verdict(2, self.name, speed_cap=cap, rotate=rotate, reason=f"obstacle at {d:.2f} m")
+            return Verdict(2, self.name, speed_cap=cap, rotate=rotate, reason=f"obstacle at {min(d, d_slow):.2f} m")
         return Verdict(2, self.name, rotate=rotate)
 
     @property
@@ -466,6 +576,13 @@ class LidarLayer:
     def blocked(self) -> bool:
         """Whether the layer holds the robot for an obstacle now."""
         return self._stopped_since is not None
+
+
+def _twice(current: Obstacle | None, previous: Obstacle | None) -> Obstacle | None:
+    """An object seen in two consecutive scans (the farther sighting counts), else None."""
+    if current is None or previous is None:
+        return None
+    return current if current.distance >= previous.distance else replace(previous, t=current.t)
 
 
 class FollowerLayer:

@@ -183,6 +183,7 @@ class DeviceSimulator:
         self.finished = threading.Event()
         #: Readings sent per device.
         self.sent: dict[str, int] = {"gps": 0, "feather": 0, "touch": 0, "motor": 0, "lidar": 0}
+        self._frozen: set[str] = set()
 
     @property
     def ports(self) -> DevicePorts:
@@ -208,6 +209,19 @@ class DeviceSimulator:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+    def freeze(self, device: str) -> None:
+        """From now on ``device`` sends nothing, its port open: a frozen sensor (for tests of the
+        drive's staleness rules). ``device``: gps, feather, touch, motor or lidar."""
+        if device not in self.sent:
+            raise ParameterError(f"device: one of {', '.join(self.sent)}, got {device!r}")
+        self._frozen.add(device)
+
+    def unplug(self, device: str) -> None:
+        """Close ``device``'s port (its pty, or the lidar's TCP server): the driver sees it vanish."""
+        self.freeze(device)
+        emulator = self.lidar if device == "lidar" else self._serial[device]
+        emulator.stop()
 
     def truth(self) -> GroundTruth:
         """The ground truth now (thread-safe)."""
@@ -259,7 +273,7 @@ class DeviceSimulator:
 
     def _send(self, reading: Reading) -> None:
         device = reading.device
-        if device == "truth" or isinstance(reading.message, WheelCommand):
+        if device == "truth" or isinstance(reading.message, WheelCommand) or device in self._frozen:
             return
         if device == "lidar":
             assert isinstance(reading.message, LidarScan)

@@ -1,0 +1,402 @@
+"""The drive's simulator tests' set-up: maps, scenarios, and seeded batches run on both cores.
+
+Two areas:
+
+- the embedded **park** (the validation routes of ``sgd route``'s tests, its buildings, walls,
+  trees, bollards);
+- a hand-drawn **lane**: one straight footway, 160 m, asphalt, 3 m wide, in the open (no
+  buildings: open sky for the GNSS, nothing for the lidar but what a scenario puts there) — for
+  the safety batches, whose 100 seeded runs each must be cheap::
+
+        y (m)
+        0 ┤ n1 ═══════════════════ n2 ═══════════════════ n3     footway 12 (asphalt, 3 m)
+          │ (−80, 0)               (0, 0)                 (80, 0)
+     −0.75┤   ▶ robot, on the right lane, at x = −70, facing east
+          └──────────────────────────────────────────────────── x (m)
+
+A batch maps a worker over jobs in a process pool (``SGD_TEST_WORKERS``, default: both
+cores): each worker builds its map and world once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import os
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .sim_fixtures import ll
+from .test_park_route import VALIDATION_POINTS
+
+#: Routes are planned for this time (no closure in the park is active then).
+PLAN_AT = 1_781_344_800.0  # 2026-06-13T10:00:00Z
+PAIRS = list(itertools.permutations(VALIDATION_POINTS, 2))
+LANE_Y = -0.75
+LANE_START = (-70.0, LANE_Y)
+LANE_DEST = (60.0, LANE_Y)
+
+
+def workers() -> int:
+    return max(1, int(os.environ.get("SGD_TEST_WORKERS", str(min(2, os.cpu_count() or 1)))))
+
+
+class _Guarded:
+    """Runs a worker and turns its exception into text (not every exception pickles back)."""
+
+    def __init__(self, fn: Callable[[Any], Any]) -> None:
+        self.fn = fn
+
+    def __call__(self, job: Any) -> Any:
+        import traceback
+
+        try:
+            return self.fn(job)
+        except Exception:
+            return {"error": traceback.format_exc(), "job": job}
+
+
+def batch(fn: Callable[[Any], Any], jobs: Iterable[Any]) -> list[Any]:
+    """``[fn(job) for job in jobs]``, on :func:`workers` processes; a job that raised fails the test."""
+    jobs = list(jobs)
+    n = workers()
+    guarded = _Guarded(fn)
+    if n == 1:
+        out = [guarded(j) for j in jobs]
+    else:
+        with ProcessPoolExecutor(n) as pool:
+            out = list(pool.map(guarded, jobs, chunksize=max(1, len(jobs) // (4 * n))))
+    failed = [r for r in out if isinstance(r, dict) and "error" in r]
+    assert not failed, failed[0]["error"]
+    return out
+
+
+# -- the park ----------------------------------------------------------------------------------
+
+
+@cache
+def _park_router() -> Any:
+    from sgd.maps import load_map
+    from sgd.routing import Router
+
+    loaded = load_map()
+    return Router(loaded.graph, addresses=loaded.addresses)
+
+
+def park_routes() -> Any:
+    """The park as a route source: a fresh one per drive (its obstacle reports are its own)."""
+    from sgd.drive.routes import LocalRoutes
+
+    return LocalRoutes(_park_router(), at=PLAN_AT)
+
+
+@cache
+def park_world() -> Any:
+    from sgd.sim import Scenario, load_world
+
+    return load_world(Scenario())
+
+
+def route_start(a: str, b: str) -> str:
+    """``lat,lon`` of the first waypoint of the route a → b (the robot stands there: on the map)."""
+    route = park_routes().route(VALIDATION_POINTS[a], VALIDATION_POINTS[b], profile=None)
+    w = route["waypoints"][0]
+    return f"{w['lat']:.8f},{w['lon']:.8f}"
+
+
+def drive_park(job: tuple[str, str, str, int]) -> dict[str, Any]:
+    """One validation route in the park with a receiver model; the figures the tests check."""
+    from sgd.drive.headless import run_headless
+    from sgd.sim import Scenario
+    from sgd.sim.scenario import GnssConfig
+
+    a, b, model, seed = job
+    scenario = Scenario(seed=seed, gnss=GnssConfig(model=model))  # type: ignore[arg-type]
+    res = run_headless(
+        scenario, VALIDATION_POINTS[b], start=route_start(a, b), routes=park_routes(), world=park_world()
+    )
+    return {
+        "pair": (a, b),
+        "state": res.state,
+        "detail": res.drive.detail,
+        "destination_error": res.destination_error(),
+        "cross_track": res.cross_track(),
+        "fused": res.fused_errors(),
+        "gps": res.gps_errors(),
+        "sim_time": res.sim_time,
+        "replans": res.drive.replans,
+        "cycle_p99": float(np.percentile(res.cycle_times, 99)),
+        "lidar_held": float(np.mean([lv == 2 for lv in res.trace.level])),
+    }
+
+
+# -- the lane ----------------------------------------------------------------------------------
+
+
+def lane_osm(path: Path) -> Path:
+    """The hand-drawn lane area (see the module docstring), augmented (``sgd augment``)."""
+    from sgd.augment import augment_osm
+    from sgd.osmio import read_osm, write_osm
+
+    nodes = {1: (-80.0, 0.0), 2: (0.0, 0.0), 3: (80.0, 0.0)}
+    lines = ["<?xml version='1.0' encoding='UTF-8'?>", "<osm version='0.6' generator='hand'>"]
+    for nid, (x, y) in nodes.items():
+        lat, lon = ll(x, y)
+        lines.append(f"  <node id='{nid}' version='1' lat='{lat:.8f}' lon='{lon:.8f}'/>")
+    tags = {"highway": "footway", "surface": "asphalt", "width": "3"}
+    refs = "".join(f"<nd ref='{r}'/>" for r in nodes)
+    lines.append(f"  <way id='12' version='1'>{refs}" + "".join(f"<tag k='{k}' v='{v}'/>" for k, v in tags.items()) + "</way>")
+    lines.append("</osm>")
+    raw = path.with_suffix(".raw.osm")
+    raw.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    write_osm(augment_osm(read_osm(raw)).data, path)
+    return path
+
+
+@cache
+def _lane_area() -> tuple[Any, Any, str]:
+    import tempfile
+
+    from sgd.maps import load_map
+    from sgd.routing import Router
+    from sgd.sim import Position, Scenario, load_world
+
+    folder = Path(tempfile.mkdtemp(prefix="sgd-lane-"))
+    area = str(lane_osm(folder / "lane.osm"))
+    loaded = load_map(area)
+    router = Router(loaded.graph, addresses=loaded.addresses)
+    lat, lon = ll(*LANE_START)
+    world = load_world(Scenario(area=area, autopilot=None, start=Position(lat=lat, lon=lon)))
+    return router, world, area
+
+
+def lane_routes() -> Any:
+    """The lane as a route source (a fresh one: its obstacle reports are its own)."""
+    from sgd.drive.routes import LocalRoutes
+
+    return LocalRoutes(_lane_area()[0], at=PLAN_AT)
+
+
+def lane_scenario(seed: int, **changes: Any) -> Any:
+    """The robot on the lane's right lane at x = −70 m, facing east, u-blox receiver."""
+    from sgd.sim import Position, Scenario
+    from sgd.sim.scenario import GnssConfig
+
+    _routes, _world, area = _lane_area()
+    lat, lon = ll(*LANE_START)
+    base = Scenario(
+        seed=seed, area=area, autopilot=None, start=Position(lat=lat, lon=lon), heading=90.0, gnss=GnssConfig(model="ublox6")
+    )
+    return dataclasses.replace(base, **changes)
+
+
+def lane_drive(scenario: Any, *, duration: float, profile: str = "jung_und_fit", **kwargs: Any) -> Any:
+    """Drive the lane east from the start to x = 60 m (the robot's --from is where it stands).
+
+    The safety runs walk at the fastest built-in profile's 1.2 m/s: the harder case for
+    stopping in time, and a third less simulated time than the default's 0.9 m/s.
+    """
+    from sgd.drive.headless import run_headless
+
+    _router, world, _area = _lane_area()
+    routes = lane_routes()
+    start = "{:.8f},{:.8f}".format(*ll(*LANE_START))
+    dest = "{:.8f},{:.8f}".format(*ll(*LANE_DEST))
+    return run_headless(
+        scenario, dest, start=start, routes=routes, world=world, duration=duration, place_robot=False, profile=profile, **kwargs
+    )
+
+
+def ahead(forward: float, left: float = 0.0) -> Any:
+    from sgd.sim import Position
+
+    return Position(forward=forward, left=left)
+
+
+def stopped_at(result: Any, speed: float = 0.02) -> float | None:
+    """Simulated time from which the robot stood still to the end (None: it was moving at the end)."""
+    sp = np.abs(np.asarray(result.trace.speed))
+    moving = np.nonzero(sp > speed)[0]
+    if len(moving) and moving[-1] == len(sp) - 1:
+        return None
+    return float(result.trace.t[moving[-1] + 1]) if len(moving) else 0.0
+
+
+def summary_distance(result: Any) -> dict[str, float]:
+    """Truth figures of an approach: nearest scripted obstacle (from the lidar), speeds by distance."""
+    tr = result.trace
+    d = np.asarray(tr.scripted_distance)
+    v = np.asarray(tr.v_cmd)
+    lvl = np.asarray(tr.level)
+    seen = np.asarray(tr.obstacle_ahead)
+    first_seen = float(d[np.argmax(np.isfinite(seen))]) if np.isfinite(seen).any() else math.inf
+    # the speed commanded while the obstacle was 10.5–12 m and 6.5–8 m away
+    far = (d > 10.5) & (d < 12.0)
+    near = (d > 6.5) & (d < 8.0)
+    way = np.asarray(tr.scripted_in_way)
+    return {
+        "min_distance": float(d.min()),
+        "min_in_way": float(way.min()),
+        "first_seen": first_seen,
+        "v_far": float(v[far].max()) if far.any() else math.nan,
+        "v_near": float(v[near].min()) if near.any() else math.nan,
+        "lidar_far": float(np.mean(lvl[far] == 2)) if far.any() else math.nan,
+    }
+
+
+# -- the seeded safety runs (each returns a few numbers; the tests check them) ---------------------
+
+
+def _jitter(seed: int) -> np.random.Generator:
+    return np.random.default_rng(10_000 + seed)
+
+
+class _Still:
+    """Ends a run once the robot has stood still for ``hold`` s after ``after`` s, or passed ``x``."""
+
+    def __init__(self, *, hold: float = 1.0, after: float = 4.0, past_x: float = math.inf) -> None:
+        self.hold, self.after, self.past_x = hold, after, past_x
+        self.since: float | None = None
+
+    def __call__(self, drive: Any, sim: Any) -> bool:
+        if sim.x > self.past_x:
+            return True
+        if sim.time < self.after or abs(sim.speed) > 0.01:
+            self.since = None
+            return False
+        self.since = sim.time if self.since is None else self.since
+        return sim.time - self.since >= self.hold
+
+
+def approach_run(job: tuple[str, int]) -> dict[str, Any]:
+    """A parked car across the lane, or a 50 mm bollard on it, 12.5–14 m ahead (jittered)."""
+    from sgd.drive.core import DriveConfig
+    from sgd.sim import Obstacle
+
+    kind, seed = job
+    rng = _jitter(seed)
+    forward = float(rng.uniform(12.5, 14.0))
+    if kind == "car":
+        ob = Obstacle(type="car", at=ahead(forward, float(rng.uniform(-0.3, 0.3))), heading=90.0 + float(rng.uniform(-10, 10)))
+    else:
+        ob = Obstacle(type="bollard", at=ahead(forward, float(rng.uniform(-0.1, 0.1))), diameter=0.05)
+    res = lane_drive(
+        lane_scenario(seed, obstacles=(ob,)),
+        duration=24.0,
+        config=DriveConfig(block_time=1000.0),
+        stop_when=_Still(hold=1.5, past_x=LANE_START[0] + forward + 2.0),
+    )
+    out = summary_distance(res)
+    out.update(state=res.state, stopped_at=stopped_at(res), replans=res.drive.replans)
+    return out
+
+
+def pedestrian_run(seed: int) -> dict[str, Any]:
+    """A pedestrian walking to and fro across the lane 9 m ahead until 9–12 s, then gone."""
+    from sgd.drive.core import DriveConfig
+    from sgd.sim import Obstacle
+
+    rng = _jitter(seed)
+    until = float(rng.uniform(9.0, 12.0))
+    ped = Obstacle(
+        type="pedestrian",
+        path=(ahead(9.0, -2.5), ahead(9.0, 2.5)),
+        speed=float(rng.uniform(1.0, 1.4)),
+        loop=True,
+        until=until,
+    )
+    res = lane_drive(
+        lane_scenario(seed, obstacles=(ped,)),
+        duration=until + 12.0,
+        config=DriveConfig(block_time=4.0),
+        stop_when=_Still(hold=1e9, past_x=LANE_START[0] + 13.0),
+    )
+    tr = res.trace
+    d = np.asarray(tr.scripted_distance)
+    moving = np.abs(np.asarray(tr.speed)) > 0.05
+    held = np.asarray(tr.level) == 2
+    return {
+        "state": res.state,
+        "replans": res.drive.replans,
+        "min_distance_moving": float(d[moving].min()) if moving.any() else math.inf,
+        "held_s": float(np.sum(held) / 20.0),
+        "until": until,
+        "final_x": float(res.sim.x),
+        "start_x": float(tr.true_x[0]),
+    }
+
+
+def touch_run(seed: int) -> dict[str, Any]:
+    """A hand (or both) let go while driving, both taken again 1.5 s later."""
+    from sgd.sim import UserEvent
+
+    rng = _jitter(seed)
+    at = float(rng.uniform(3.5, 5.0))
+    hand = ("left", "right", "both")[seed % 3]
+    events = (UserEvent(at=at, action="release", hand=hand), UserEvent(at=at + 1.5, action="grab", hand="both"))
+    base = lane_scenario(seed)
+    res = lane_drive(dataclasses.replace(base, user=dataclasses.replace(base.user, events=events)), duration=at + 2.8)
+    sent = res.motors.sent
+    before = [c for c in sent if c[0] < at]
+    after = [c for c in sent if c[0] >= at]
+    first_zero = next((t for t, r, lft in after if r == 0 and lft == 0), math.inf)
+    # from the first stop on, nothing but 0,0 until the hands are really back (before the first
+    # reading after the release the robot cannot know; after the grab the strips need their
+    # moving average to fill)
+    regrab = at + 1.5
+    during = [c for c in after if first_zero <= c[0] < regrab]
+    resumed = any(r != 0 or lft != 0 for t, r, lft in after if t > regrab)
+    return {
+        "at": at,
+        "moving_before": any(r != 0 for _, r, _l in before[-5:]),
+        "zero_after_s": first_zero - at,
+        "nonzero_while_off": sum(1 for _, r, lft in during if (r, lft) != (0, 0)),
+        "resumed": resumed,
+    }
+
+
+def fault_run(seed: int) -> dict[str, Any]:
+    """A device that freezes or is unplugged while driving (headless)."""
+    from sgd.drive.headless import Fault
+
+    rng = _jitter(seed)
+    device = ("gps", "feather", "touch", "motor", "lidar")[seed % 5]
+    kind = ("freeze", "unplug")[(seed // 5) % 2]
+    at = float(rng.uniform(3.5, 5.0))
+    res = lane_drive(lane_scenario(seed), duration=at + 1.0, faults=[Fault(at, device, kind)])  # type: ignore[arg-type]
+    sent = res.motors.sent
+    after = [c for c in sent if c[0] >= at]
+    # from when on every command was 0,0 (the motor controller unplugged hears nothing: its watchdog)
+    last_nonzero = max((t for t, r, lft in after if (r, lft) != (0, 0)), default=at)
+    zero_from = next((t for t, r, lft in after if t > last_nonzero - 1e-9 and (r, lft) == (0, 0)), math.inf)
+    return {
+        "device": device,
+        "kind": kind,
+        "at": at,
+        "moving_before": any(r != 0 for t, r, _l in sent if at - 0.5 <= t < at),
+        "zero_after_s": (zero_from - at) if after else math.inf,
+        "sent_after": len(after),
+        "state": res.state,
+        "detail": res.drive.detail,
+    }
+
+
+def battery_run(seed: int) -> dict[str, Any]:
+    """A battery that cannot keep 20 % to the lane's end: the drive must not start."""
+    from sgd.drive.battery import BatteryRefusedError
+
+    rng = _jitter(seed)
+    soc = float(rng.uniform(0.10, 0.205))
+    base = lane_scenario(seed)
+    scenario = dataclasses.replace(base, battery=dataclasses.replace(base.battery, soc=soc))
+    try:
+        res = lane_drive(scenario, duration=5.0)
+    except BatteryRefusedError as exc:
+        return {"soc": soc, "refused": True, "message": str(exc)}
+    return {"soc": soc, "refused": False, "message": res.drive.detail, "moved": float(res.sim.x - res.trace.true_x[0])}

@@ -1,0 +1,98 @@
+"""The drive through the real device path: the simulator's devices on ptys and a TiM571 TCP
+server, the real drivers, the real 10 Hz motor sender, in real time (``sgd drive --sim``).
+
+A device unplugged (its pty closed, the lidar's server gone) or frozen (silent, port open)
+must bring the commands the motor controller receives to 0,0 within 0.5 s.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+from sgd.drive.devices import run_simulated
+
+from . import drive_kit as kit
+
+
+def _drive_with_fault(device: str, kind: str, *, at: float = 3.5) -> tuple[float, list, object]:
+    """Drive the lane; ``at`` s after the ports are up, fail ``device``. Returns (fault time, commands, run)."""
+    routes = kit.lane_routes()
+    start = "{:.8f},{:.8f}".format(*kit.ll(*kit.LANE_START))
+    dest = "{:.8f},{:.8f}".format(*kit.ll(*kit.LANE_DEST))
+    box: dict[str, object] = {}
+
+    def on_ready(sim: object) -> None:
+        box["sim"] = sim
+
+        def fail() -> None:
+            box["t"] = time.monotonic()
+            getattr(sim, kind)(device)
+
+        timer = threading.Timer(at, fail)
+        timer.daemon = True
+        timer.start()
+        box["timer"] = timer
+
+    run = run_simulated(
+        kit.lane_scenario(7), dest=dest, routes=routes, start=start, profile="jung_und_fit", max_time=at + 1.5, on_ready=on_ready
+    )
+    motor = box["sim"].motor  # type: ignore[attr-defined]
+    return float(box["t"]), list(motor.commands), run  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("device", "kind"),
+    [("gps", "unplug"), ("lidar", "unplug"), ("touch", "unplug"), ("feather", "freeze"), ("lidar", "freeze")],
+)
+def test_a_lost_or_frozen_device_stops_the_wheels_within_half_a_second(device: str, kind: str) -> None:
+    t_fault, commands, run = _drive_with_fault(device, kind)
+    before = [c for t, c in commands if t_fault - 0.5 <= t < t_fault]
+    assert any(c.right != 0 or c.left != 0 for c in before), "the robot was not driving yet"
+    after = [(t, c) for t, c in commands if t >= t_fault]
+    assert after, "no commands reached the controller after the fault"
+    last_moving = max((t for t, c in after if (c.right, c.left) != (0, 0)), default=t_fault)
+    assert last_moving - t_fault <= 0.5
+    assert all((c.right, c.left) == (0, 0) for t, c in after if t > last_moving)
+    # the controller keeps hearing from the host: the keep-alive repeats 0,0 at 10 Hz
+    assert len([t for t, c in after if t > last_moving]) >= 5
+    assert run.drive.state != "driving" or run.drive.detail  # held, and it says why
+
+
+def test_sgd_drive_sim_real_time_reaches_its_goal_and_logs_everything(tmp_path) -> None:
+    """25 m down the lane in real time, logged."""
+    from sgd.drive.record import DRIVE_TOPICS, DriveRecorder
+    from sgd.geo import geodesic_distance_m
+    from sgd.robotlog.export import topics_of
+    from sgd.robotlog.mcapio import LogWriter
+
+    routes = kit.lane_routes()
+    start = "{:.8f},{:.8f}".format(*kit.ll(*kit.LANE_START))
+    dest = "{:.8f},{:.8f}".format(*kit.ll(kit.LANE_START[0] + 25.0, kit.LANE_Y))
+    log = tmp_path / "drive.mcap"
+    with LogWriter(log, metadata={"source": "sim"}) as writer:
+        run = run_simulated(
+            kit.lane_scenario(5), dest=dest, routes=routes, start=start, profile="jung_und_fit",
+            recorder=DriveRecorder(writer), max_time=60.0,
+        )
+    assert run.state == "arrived", run.drive.detail
+    truth = run.truth_end
+    goal = run.drive.routes_taken[-1]["waypoints"][-1]
+    assert float(geodesic_distance_m(truth.lat, truth.lon, goal["lat"], goal["lon"])) <= 0.5
+    # the control loop kept its rate in real time, its compute far below the period
+    assert len(run.cycle_times) / run.wall_time >= 19.0
+    topics = topics_of(log)
+    assert set(DRIVE_TOPICS) - {"/drive/obstacle"} <= set(topics)
+    for device_topic in ("/gps/fix", "/imu", "/laser1d", "/touch", "/motor", "/motor/command", "/lidar/scan", "/sim/truth"):
+        assert device_topic in topics
+    assert {f"/raw/{d}" for d in ("gps", "feather", "touch", "motor", "lidar")} <= set(topics)
+    return_log = log  # the log is a localisation input too
+    from sgd.drive.localize import localize_log
+
+    track = localize_log(return_log)
+    end = track.final
+    assert track.topics["odometry"] == "/motor" and track.counts["gps"] > 50
+    lat, lon = track.frame.to_latlon(end.x, end.y)  # type: ignore[union-attr]
+    assert float(geodesic_distance_m(float(lat), float(lon), truth.lat, truth.lon)) < 1.0
