@@ -29,21 +29,24 @@ def _stop_on_signals() -> threading.Event:
 
 
 def drive(
-    to: Annotated[
-        str | None, typer.Option("--to", help="Destination: an address or lat,lon.", metavar="DEST")
-    ] = None,
+    to: Annotated[str | None, typer.Option("--to", help="Destination: an address or lat,lon.", metavar="DEST")] = None,
     start: Annotated[
         str | None,
         typer.Option(
-            "--from", help="Where the robot stands: lat,lon (or an address with a local map). Default: GPS.", metavar="START"
+            "--from",
+            help="Where the robot stands: lat,lon (or an address with a local map). Default: GPS.",
+            metavar="START",
         ),
     ] = None,
     server: Annotated[
-        str | None, typer.Option("--server", help="Routes and obstacles from 'sgd serve' at HOST:PORT.", metavar="HOST:PORT")
+        str | None,
+        typer.Option("--server", help="Routes and obstacles from 'sgd serve' at HOST:PORT.", metavar="HOST:PORT"),
     ] = None,
     map: Annotated[
         Path | None,
-        typer.Option("--map", help="Route on this map (.npz, .nav, augmented .osm; default: the embedded park).", metavar="MAP"),
+        typer.Option(
+            "--map", help="Route on this map (.npz, .nav, augmented .osm; default: the embedded park).", metavar="MAP"
+        ),
     ] = None,
     token: Annotated[
         str | None, typer.Option("--token", envvar="SGD_TOKEN", help="The map server's token.", metavar="SECRET")
@@ -52,14 +55,19 @@ def drive(
         str | None, typer.Option("--profile", help="The user profile (its walking speed is the limit).", metavar="NAME")
     ] = None,
     robot_file: Annotated[
-        Path | None, typer.Option("--robot", help="The robot parameter file (default: the thesis's robot).", metavar="robot.yaml")
+        Path | None,
+        typer.Option("--robot", help="The robot parameter file (default: the thesis's robot).", metavar="robot.yaml"),
     ] = None,
     gps: Annotated[str | None, typer.Option("--gps", help="GPS serial port.", metavar="PORT")] = None,
-    feather: Annotated[str | None, typer.Option("--feather", help="Feather M0 port (IMU, user laser).", metavar="PORT")] = None,
+    feather: Annotated[
+        str | None, typer.Option("--feather", help="Feather M0 port (IMU, user laser).", metavar="PORT")
+    ] = None,
     touch: Annotated[str | None, typer.Option("--touch", help="Touch strips port.", metavar="PORT")] = None,
     motor: Annotated[str | None, typer.Option("--motor", help="Motor controller port.", metavar="PORT")] = None,
     lidar: Annotated[str | None, typer.Option("--lidar", help="TiM571 address.", metavar="HOST:2112")] = None,
-    sim: Annotated[bool, typer.Option("--sim", help="Drive the simulator (its devices on ptys and TCP, real time).")] = False,
+    sim: Annotated[
+        bool, typer.Option("--sim", help="Drive the simulator (its devices on ptys and TCP, real time).")
+    ] = False,
     fast: Annotated[
         bool, typer.Option("--fast", help="With --sim: the in-process simulator, as fast as the machine goes.")
     ] = False,
@@ -71,14 +79,21 @@ def drive(
     ] = None,
     seed: Annotated[int | None, typer.Option("--seed", help="Override the scenario's seed.")] = None,
     max_time: Annotated[
-        float | None, typer.Option("--max-time", help="Stop after this many seconds (default: twice the walking time).", min=0)
+        float | None,
+        typer.Option("--max-time", help="Stop after this many seconds (default: twice the walking time).", min=0),
     ] = None,
-    log: Annotated[Path | None, typer.Option("--log", help="Log everything to this sgd log.", metavar="OUT.mcap")] = None,
+    log: Annotated[
+        Path | None, typer.Option("--log", help="Log everything to this sgd log.", metavar="OUT.mcap")
+    ] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing log.")] = False,
-    speak: Annotated[bool, typer.Option("--speak", help="Speak the announcements (espeak-ng, when installed).")] = False,
+    speak: Annotated[
+        bool, typer.Option("--speak", help="Speak the announcements (espeak-ng, when installed).")
+    ] = False,
     localize_only: Annotated[
         Path | None,
-        typer.Option("--localize-only", help="Only run the localisation over a recorded or imported log.", metavar="LOG"),
+        typer.Option(
+            "--localize-only", help="Only run the localisation over a recorded or imported log.", metavar="LOG"
+        ),
     ] = None,
     format: Annotated[
         str | None, typer.Option("--format", help="text or json (a drive); csv or geojson (--localize-only).")
@@ -109,7 +124,11 @@ def drive(
     fmt = format or "text"
     if fmt not in ("text", "json"):
         raise ParameterError(f"--format: a drive writes text or json, got {fmt!r}")
-    devices_given = [n for n, v in (("--gps", gps), ("--feather", feather), ("--touch", touch), ("--motor", motor), ("--lidar", lidar)) if v]
+    devices_given = [
+        n
+        for n, v in (("--gps", gps), ("--feather", feather), ("--touch", touch), ("--motor", motor), ("--lidar", lidar))
+        if v
+    ]
     if sim and devices_given:
         raise ParameterError(f"--sim: drives the simulator; leave out {', '.join(devices_given)}")
     if not sim and (scenario is not None or gnss is not None or seed is not None or fast):
@@ -150,24 +169,49 @@ def drive(
                 from sgd.drive.headless import run_headless
 
                 result: Any = run_headless(
-                    spec, to, routes=routes, start=start, robot=robot, profile=profile, duration=max_time,
-                    recorder=recorder, announcer=announcer,
+                    spec,
+                    to,
+                    routes=routes,
+                    start=start,
+                    robot=robot,
+                    profile=profile,
+                    duration=max_time,
+                    recorder=recorder,
+                    announcer=announcer,
                 )
             else:
                 from sgd.drive.devices import run_simulated
 
                 result = run_simulated(
-                    spec, dest=to, routes=routes, robot=robot, start=start, profile=profile,
-                    announcer=announcer, recorder=recorder, stop=stop, max_time=max_time,
+                    spec,
+                    dest=to,
+                    routes=routes,
+                    robot=robot,
+                    start=start,
+                    profile=profile,
+                    announcer=announcer,
+                    recorder=recorder,
+                    stop=stop,
+                    max_time=max_time,
                 )
         else:
             from sgd.drive.devices import run_devices
             from sgd.robotlog.record import PortSpec, parse_lidar_address
 
-            ports = PortSpec(gps=gps, feather=feather, touch=touch, motor=motor, lidar=parse_lidar_address(lidar) if lidar else None)
+            ports = PortSpec(
+                gps=gps, feather=feather, touch=touch, motor=motor, lidar=parse_lidar_address(lidar) if lidar else None
+            )
             result = run_devices(
-                ports, dest=to, routes=routes, robot=robot, start=start, profile=profile,
-                announcer=announcer, recorder=recorder, stop=stop, max_time=max_time,
+                ports,
+                dest=to,
+                routes=routes,
+                robot=robot,
+                start=start,
+                profile=profile,
+                announcer=announcer,
+                recorder=recorder,
+                stop=stop,
+                max_time=max_time,
             )
     finally:
         if writer is not None:

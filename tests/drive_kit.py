@@ -151,7 +151,9 @@ def lane_osm(path: Path) -> Path:
         lines.append(f"  <node id='{nid}' version='1' lat='{lat:.8f}' lon='{lon:.8f}'/>")
     tags = {"highway": "footway", "surface": "asphalt", "width": "3"}
     refs = "".join(f"<nd ref='{r}'/>" for r in nodes)
-    lines.append(f"  <way id='12' version='1'>{refs}" + "".join(f"<tag k='{k}' v='{v}'/>" for k, v in tags.items()) + "</way>")
+    lines.append(
+        f"  <way id='12' version='1'>{refs}" + "".join(f"<tag k='{k}' v='{v}'/>" for k, v in tags.items()) + "</way>"
+    )
     lines.append("</osm>")
     raw = path.with_suffix(".raw.osm")
     raw.write_text("\n".join(lines) + "\n", encoding="utf-8")
@@ -191,7 +193,12 @@ def lane_scenario(seed: int, **changes: Any) -> Any:
     _routes, _world, area = _lane_area()
     lat, lon = ll(*LANE_START)
     base = Scenario(
-        seed=seed, area=area, autopilot=None, start=Position(lat=lat, lon=lon), heading=90.0, gnss=GnssConfig(model="ublox6")
+        seed=seed,
+        area=area,
+        autopilot=None,
+        start=Position(lat=lat, lon=lon),
+        heading=90.0,
+        gnss=GnssConfig(model="ublox6"),
     )
     return dataclasses.replace(base, **changes)
 
@@ -209,7 +216,15 @@ def lane_drive(scenario: Any, *, duration: float, profile: str = "jung_und_fit",
     start = "{:.8f},{:.8f}".format(*ll(*LANE_START))
     dest = "{:.8f},{:.8f}".format(*ll(*LANE_DEST))
     return run_headless(
-        scenario, dest, start=start, routes=routes, world=world, duration=duration, place_robot=False, profile=profile, **kwargs
+        scenario,
+        dest,
+        start=start,
+        routes=routes,
+        world=world,
+        duration=duration,
+        place_robot=False,
+        profile=profile,
+        **kwargs,
     )
 
 
@@ -283,7 +298,9 @@ def approach_run(job: tuple[str, int]) -> dict[str, Any]:
     rng = _jitter(seed)
     forward = float(rng.uniform(12.5, 14.0))
     if kind == "car":
-        ob = Obstacle(type="car", at=ahead(forward, float(rng.uniform(-0.3, 0.3))), heading=90.0 + float(rng.uniform(-10, 10)))
+        ob = Obstacle(
+            type="car", at=ahead(forward, float(rng.uniform(-0.3, 0.3))), heading=90.0 + float(rng.uniform(-10, 10))
+        )
     else:
         ob = Obstacle(type="bollard", at=ahead(forward, float(rng.uniform(-0.1, 0.1))), diameter=0.05)
     res = lane_drive(
@@ -298,12 +315,12 @@ def approach_run(job: tuple[str, int]) -> dict[str, Any]:
 
 
 def pedestrian_run(seed: int) -> dict[str, Any]:
-    """A pedestrian walking to and fro across the lane 9 m ahead until 9–12 s, then gone."""
+    """A pedestrian walking to and fro across the lane 9 m ahead until 7–9 s, then gone."""
     from sgd.drive.core import DriveConfig
     from sgd.sim import Obstacle
 
     rng = _jitter(seed)
-    until = float(rng.uniform(9.0, 12.0))
+    until = float(rng.uniform(7.0, 9.0))
     ped = Obstacle(
         type="pedestrian",
         path=(ahead(9.0, -2.5), ahead(9.0, 2.5)),

@@ -52,7 +52,9 @@ def _drive(
         for sub in range(5):  # IMU at 100 Hz
             yaw_s = yaw + yaw_rate * 0.01 * (sub + 1)
             localizer.add(
-                ImuMeasurement(t - 0.05 + 0.01 * (sub + 1), wrap_angle(yaw_s + heading_offset), yaw_rate, 0.0, 1e-4, 1e-4, 1e-2)
+                ImuMeasurement(
+                    t - 0.05 + 0.01 * (sub + 1), wrap_angle(yaw_s + heading_offset), yaw_rate, 0.0, 1e-4, 1e-4, 1e-2
+                )
             )
         mid = yaw + yaw_rate * 0.025
         x += speed * math.cos(mid) * 0.05
@@ -98,7 +100,7 @@ def test_a_gps_jump_is_rejected_and_a_lasting_one_accepted() -> None:
     loc2 = Localizer(config, prior=(0.0, 0.0, 1.0))
     trace = _drive(loc2, seconds=60.0, gps_sigma=0.1, gps_shift=(30.0, 8.0, 0.0))
     assert loc2.map.resets >= 1
-    t, x, y, _ = trace[-1]
+    _t, x, _y, _ = trace[-1]
     final = loc2.last
     assert final is not None and abs(final.x - (x + 8.0)) < 0.5
 
@@ -204,7 +206,9 @@ def test_gps_variances_follow_gst_hdop_quality_and_correlation() -> None:
     # an RTK fixed epoch with GST: the receiver's own σ, errors white
     conv.gst(GstData("GN", None, 0.02, 0.02, 0.016, 0.0, 0.018, 0.014, 0.04), 0.2)
     fixed = conv.gps(GpsFix(None, 3, 53.5501, 10.0201, 10.0, 0.5, None, 4, 0.8, 20), 0.2)
-    assert fixed is not None and fixed.var_east == pytest.approx(0.014**2) and fixed.var_north == pytest.approx(0.018**2)
+    assert (
+        fixed is not None and fixed.var_east == pytest.approx(0.014**2) and fixed.var_north == pytest.approx(0.018**2)
+    )
     # RTK float: never below (0.3 m × HDOP)², whatever GST says; correlated over 20 s
     conv.gst(GstData("GN", None, 0.02, 0.02, 0.016, 0.0, 0.018, 0.014, 0.04), 0.4)
     flt = conv.gps(GpsFix(None, 3, 53.5501, 10.0201, 10.0, 0.5, None, 5, 4.0, 5), 0.4)

@@ -76,11 +76,11 @@ def _distance_to(points, line) -> np.ndarray:
 def test_the_follower_keeps_to_the_path_slows_in_the_corner_and_arrives() -> None:
     follower = PathFollower(L_PATH, speed_limit=0.9)
     rows = _run(follower, 20.0, 0.0, math.pi)
-    t, x, y, v, _rot, arrived = rows[-1]
+    t, x, y, _v, _rot, arrived = rows[-1]
     assert arrived and math.hypot(x - 0.0, y - 20.0) <= 0.30
     pts = np.array([(r[1], r[2]) for r in rows])
     off = _distance_to(pts, L_PATH)
-    straight = np.array([abs(px) > 3 and abs(py) < 0.5 or abs(py) > 3 for px, py in pts])
+    straight = np.array([(abs(px) > 3 and abs(py) < 0.5) or abs(py) > 3 for px, py in pts])
     assert off[straight].max() < 0.05  # on the straights: on the path
     assert off.max() < 0.5  # the corner is cut by less than half a metre
     speeds = np.array([r[3] for r in rows])

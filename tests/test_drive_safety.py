@@ -11,6 +11,7 @@ as TiM571 telegrams (811 beams from −45° in steps of 0.3333°, device 90° = 
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -53,7 +54,7 @@ def scan_of(*, discs=(), segments=(), mount=(0.8, 0.0)):
 def test_the_beam_rule_numbers_of_the_docs() -> None:
     # a 50 mm object spans w / (r·Δφ) beams: 0.86 at 10 m; at least 1 within 8.59 m, 2 within
     # 4.30 m, 4 within 2.15 m, 6 within 1.43 m, 8 within 1.07 m
-    assert 0.05 / (10.0 * STEP) == pytest.approx(0.859, abs=1e-3)
+    assert pytest.approx(0.859, abs=1e-3) == 0.05 / (10.0 * STEP)
     assert [0.05 / (n * STEP) for n in (1, 2, 4, 6, 8)] == pytest.approx([8.595, 4.298, 2.149, 1.433, 1.074], abs=1e-3)
     expected = {10.0: 1, 8.5: 1, 4.29: 2, 2.1: 4, 1.4: 6, 1.0: 8}
     assert {r: min_beams(r, width=0.05, step_rad=STEP) for r in expected} == expected
@@ -123,7 +124,7 @@ def test_the_speed_falls_from_10_m_and_reaches_zero_at_the_stop_distance() -> No
     layer = _layer()
     caps = [layer.speed_cap(d, 0.9) for d in (12.0, 9.99, 8.0, 5.0, 3.0, 2.0, 1.5, 1.3, 1.0)]
     assert math.isinf(caps[0]) and caps[1] == pytest.approx(0.9, abs=0.01)
-    assert all(a >= b for a, b in zip(caps[1:], caps[2:], strict=False))
+    assert all(a >= b for a, b in itertools.pairwise(caps))
     assert caps[-2] == 0.0 and caps[-1] == 0.0
     assert layer.stop_distance == pytest.approx(1.3)  # 1.0 m (S-2) + 0.3 m margin
 
@@ -198,11 +199,17 @@ def test_the_manager_applies_the_levels_in_priority_order() -> None:
     free = [Verdict(0, "touch"), Verdict(1, "user distance"), Verdict(2, "lidar"), Verdict(9, "path follower")]
     d = m.arbitrate(free, 0.9, 0.3, rotating=False)
     assert (d.v, d.yaw_rate, d.active_level) == (0.9, 0.3, 9)
-    slow = [Verdict(1, "user distance", factor=0.5, reason="user at 550 mm"), Verdict(2, "lidar", speed_cap=0.3, reason="obstacle at 4 m")]
+    slow = [
+        Verdict(1, "user distance", factor=0.5, reason="user at 550 mm"),
+        Verdict(2, "lidar", speed_cap=0.3, reason="obstacle at 4 m"),
+    ]
     d = m.arbitrate(slow, 0.9, 0.3, rotating=False)
     assert d.v == pytest.approx(0.3) and d.yaw_rate == pytest.approx(0.1)  # the curvature is kept
     assert d.active_level == 1 and d.reason == "user at 550 mm"
-    stops = [Verdict(2, "lidar", stop=True, reason="obstacle at 1.2 m"), Verdict(0, "touch", stop=True, reason="a hand is off")]
+    stops = [
+        Verdict(2, "lidar", stop=True, reason="obstacle at 1.2 m"),
+        Verdict(0, "touch", stop=True, reason="a hand is off"),
+    ]
     d = m.arbitrate(stops, 0.9, 0.3, rotating=False)
     assert d.stopped and d.active_level == 0
     d = m.arbitrate([Verdict(2, "lidar", rotate=False)], 0.0, 0.5, rotating=True)

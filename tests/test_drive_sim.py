@@ -41,7 +41,7 @@ def rtk_drives() -> list[dict]:
 def test_l1_the_twenty_validation_routes_with_rtk(rtk_drives: list[dict]) -> None:
     assert len(rtk_drives) == 20
     for d in rtk_drives:
-        a, b = d["pair"]
+        _a, b = d["pair"]
         if d["pair"] in THROUGH_A_BUILDING:
             # fails safe: stopped at the facade, never through it
             assert d["state"] == "stopped" and "re-plans" in d["detail"], d
@@ -167,9 +167,10 @@ def test_a_parked_car_is_reported_to_sgd_serve_and_driven_around(tmp_path) -> No
     plan = kit.park_routes().route(start, VALIDATION_POINTS[b], profile=None)
     # the car stands across the footway 25 m along the route
     car_at = _point_along(plan, 25.0)
-    with SgdServe(tmp_path, "--obstacles", str(tmp_path / "obstacles.db")) as server, MapClient(
-        "127.0.0.1", server.port
-    ) as client:
+    with (
+        SgdServe(tmp_path, "--obstacles", str(tmp_path / "obstacles.db")) as server,
+        MapClient("127.0.0.1", server.port) as client,
+    ):
         routes = ServerRoutes(client, robot="robot-1")
         scenario = Scenario(
             seed=4,

@@ -162,7 +162,9 @@ class BatteryMonitor:
         self.used_wh = 0.0
         return self.start_soc
 
-    def add_driven(self, metres: float, *, seconds: float, surface: str = "paving_stones", climb_m: float = 0.0) -> None:
+    def add_driven(
+        self, metres: float, *, seconds: float, surface: str = "paving_stones", climb_m: float = 0.0
+    ) -> None:
         """Energy the model says a stretch used (the standby power over ``seconds``)."""
         b = self.battery
         factor = b.surface_factors.get(surface, b.surface_factors.get("paving_stones", 1.33))

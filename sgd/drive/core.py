@@ -92,7 +92,12 @@ class Recorder(Protocol):
     def estimate(self, est: Estimate, lat: float, lon: float) -> None: ...
 
     def decision(
-        self, t: float, follow: FollowCommand | None, decision: Decision, wheels: tuple[int, int], obstacle_m: float | None
+        self,
+        t: float,
+        follow: FollowCommand | None,
+        decision: Decision,
+        wheels: tuple[int, int],
+        obstacle_m: float | None,
     ) -> None: ...
 
     def status(self, t: float, status: DriveStatus) -> None: ...
@@ -153,7 +158,14 @@ class DriveConfig:
     declination_deg: float = HAMBURG_DECLINATION_DEG
 
     def __post_init__(self) -> None:
-        for name in ("control_rate", "block_time", "dynamic_motion", "start_timeout", "prior_variance", "arrive_blocked"):
+        for name in (
+            "control_rate",
+            "block_time",
+            "dynamic_motion",
+            "start_timeout",
+            "prior_variance",
+            "arrive_blocked",
+        ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ParameterError(f"drive.{name}: must be > 0, got {value}")
@@ -321,9 +333,7 @@ class Drive:
     def _set_frame(self, lat: float, lon: float, *, prior: bool) -> None:
         self.frame = LocalFrame(lat, lon)
         self.converter = MeasurementConverter(self.frame, self.robot, declination_deg=self.config.declination_deg)
-        self.localizer = Localizer(
-            self.filter_config, prior=(0.0, 0.0, self.config.prior_variance) if prior else None
-        )
+        self.localizer = Localizer(self.filter_config, prior=(0.0, 0.0, self.config.prior_variance) if prior else None)
 
     # -- input (any thread) -----------------------------------------------------------------------
 
@@ -385,9 +395,9 @@ class Drive:
         if isinstance(msg, ImuSample):
             self.inputs.seen("imu", t)
             if self.converter is not None and self.localizer is not None:
-                m = self.converter.imu(msg, t)
-                if m is not None:
-                    self.localizer.add(m)
+                sample = self.converter.imu(msg, t)
+                if sample is not None:
+                    self.localizer.add(sample)
             return
         if isinstance(msg, GstData):
             if self.converter is not None:
@@ -399,9 +409,9 @@ class Drive:
             if self.frame is None and msg.mode >= 2 and msg.lat is not None and msg.lon is not None:
                 self._set_frame(msg.lat, msg.lon, prior=False)
             if self.converter is not None and self.localizer is not None:
-                m = self.converter.gps(msg, t)
-                if m is not None:
-                    self.localizer.add(m)
+                fix = self.converter.gps(msg, t)
+                if fix is not None:
+                    self.localizer.add(fix)
 
     def _lost(self, device: str) -> None:
         if device == "touch":
@@ -602,12 +612,15 @@ class Drive:
         if not follow.rotating:
             for kappa in candidates:
                 v = min(follow.v, lim.max_yaw_rate / abs(kappa)) if abs(kappa) > 1e-9 else follow.v
-                if stays_near(kappa) and self.lidar.distance_on(kappa) > self.lidar.stop_distance + self.config.clear_ahead:
+                if (
+                    stays_near(kappa)
+                    and self.lidar.distance_on(kappa) > self.lidar.stop_distance + self.config.clear_ahead
+                ):
                     return dataclasses.replace(follow, v=v, curvature=kappa, yaw_rate=v * kappa, rotating=False)
         self.lidar.set_motion(base, creep, self.follower.speed_limit)
         tight = self.lidar.stop_distance + 0.3
         sign = 1.0 if base >= 0 else -1.0
-        for kappa in candidates + [sign * 1.5, sign * 2.0, -sign * 1.5, -sign * 2.0]:
+        for kappa in [*candidates, sign * 1.5, sign * 2.0, -sign * 1.5, -sign * 2.0]:
             v = min(creep, lim.max_yaw_rate / abs(kappa)) if abs(kappa) > 1e-9 else creep
             if stays_near(kappa) and self.lidar.distance_on(kappa) > tight:
                 return dataclasses.replace(follow, v=v, curvature=kappa, yaw_rate=v * kappa, rotating=False)
@@ -727,7 +740,10 @@ class Drive:
             distance = ob.distance
         elif len(cloud):
             k = int(np.argmin(np.hypot(pts[:, 0], pts[:, 1])))
-            spot, distance = (float(cloud[k, 0]), float(cloud[k, 1])), float(np.hypot(*pts[k]) - self.robot.geometry.lidar.x)
+            spot, distance = (
+                (float(cloud[k, 0]), float(cloud[k, 1])),
+                float(np.hypot(*pts[k]) - self.robot.geometry.lidar.x),
+            )
         else:
             return
         if not self._clouds or now - self._clouds[-1][0] >= 0.5:
@@ -735,7 +751,11 @@ class Drive:
         while len(self._clouds) > 1 and now - self._clouds[1][0] >= 1.0:
             self._clouds.popleft()  # keep the newest cloud that is at least a second old
         old_t, old = self._clouds[0]
-        static = now - old_t >= 1.0 and len(old) > 0 and float(np.hypot(old[:, 0] - spot[0], old[:, 1] - spot[1]).min()) <= self.config.dynamic_motion
+        static = (
+            now - old_t >= 1.0
+            and len(old) > 0
+            and float(np.hypot(old[:, 0] - spot[0], old[:, 1] - spot[1]).min()) <= self.config.dynamic_motion
+        )
         if self._block is None:
             self.announcer.say(now, "Obstacle ahead. Waiting.", kind="drive")
             self._block = (now, spot[0], spot[1])
@@ -819,7 +839,11 @@ class Drive:
 
     def _watch_battery(self, now: float, est: Estimate, follow: FollowCommand, dt: float) -> None:
         b = self.battery
-        k = int(np.searchsorted(self._route_offsets, follow.progress, side="right") - 1) if len(self._route_surfaces) else -1
+        k = (
+            int(np.searchsorted(self._route_offsets, follow.progress, side="right") - 1)
+            if len(self._route_surfaces)
+            else -1
+        )
         surface = self._route_surfaces[k] if 0 <= k < len(self._route_surfaces) else "paving_stones"
         slope = self._route_slopes[k] if 0 <= k < len(self._route_slopes) else 0.0
         metres = max(est.v, 0.0) * dt
@@ -827,7 +851,9 @@ class Drive:
         if not self.config.check_battery or self.route is None:
             return
         if now - self._remaining_at >= 1.0:
-            self._remaining_wh = route_energy_wh(self.route, self.robot.battery, speed=self._speed_limit(), from_m=follow.progress)
+            self._remaining_wh = route_energy_wh(
+                self.route, self.robot.battery, speed=self._speed_limit(), from_m=follow.progress
+            )
             self._remaining_at = now
             self._soc_end = b.soc_at_end(self._remaining_wh)
         soc_end = self._soc_end
@@ -838,7 +864,11 @@ class Drive:
                 "Stopping here. Please call for help.",
                 kind="drive",
             )
-            self._end("stopped", f"battery: {100 * (b.soc or 0):.0f} % now, {100 * soc_end:.0f} % predicted at the destination", now)
+            self._end(
+                "stopped",
+                f"battery: {100 * (b.soc or 0):.0f} % now, {100 * soc_end:.0f} % predicted at the destination",
+                now,
+            )
 
     # -- the end ----------------------------------------------------------------------------------
 

@@ -609,7 +609,9 @@ class Estimate:
         }
 
 
-def _compose_map_to_odom(map_pose: Sequence[float], odom_pose: Sequence[float]) -> tuple[float, float, float]:
+def _compose_map_to_odom(
+    map_pose: Sequence[float] | NDArray[np.float64], odom_pose: Sequence[float]
+) -> tuple[float, float, float]:
     """T_map_odom = T_map_base ∘ T_odom_base⁻¹ for 2-D poses (x, y, yaw)."""
     mx, my, myaw = map_pose
     ox, oy, oyaw = odom_pose

@@ -22,6 +22,7 @@ around the last one, so a path that passes near itself does not make the robot j
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -53,7 +54,7 @@ def densify(points: NDArray[np.float64], spacing: float) -> NDArray[np.float64]:
     if not (math.isfinite(spacing) and spacing > 0):
         raise ParameterError(f"spacing: must be > 0 m, got {spacing}")
     out = [pts[0]]
-    for a, b in zip(pts[:-1], pts[1:], strict=True):
+    for a, b in itertools.pairwise(pts):
         d = float(np.hypot(*(b - a)))
         if d < 1e-6:
             continue
@@ -112,12 +113,14 @@ def smooth_path(points: NDArray[np.float64], *, window: float, spacing: float) -
     corner is cut by a few decimetres, as a walker would.
     """
     pts = np.asarray(points, dtype=float)
-    half = int(round(window / (2.0 * spacing)))
+    half = round(window / (2.0 * spacing))
     if half < 1 or len(pts) < 2 * half + 3:
         return pts
     kernel = np.ones(2 * half + 1) / (2 * half + 1)
     padded = np.vstack([np.repeat(pts[:1], half, axis=0), pts, np.repeat(pts[-1:], half, axis=0)])
-    out = np.column_stack([np.convolve(padded[:, 0], kernel, mode="valid"), np.convolve(padded[:, 1], kernel, mode="valid")])
+    out = np.column_stack(
+        [np.convolve(padded[:, 0], kernel, mode="valid"), np.convolve(padded[:, 1], kernel, mode="valid")]
+    )
     # fade the smoothing in and out over the window at both ends: the start and the goal stay put
     ramp = np.clip(np.minimum(np.arange(len(pts)), np.arange(len(pts))[::-1]) / half, 0.0, 1.0)[:, None]
     return pts + ramp * (out - pts)
@@ -217,7 +220,9 @@ class PathFollower:
         if not (math.isfinite(speed_limit) and speed_limit > 0):
             raise ParameterError(f"speed_limit: must be > 0 m/s, got {speed_limit}")
         dense = densify(round_corners(path, radius=cfg.corner_radius, min_turn_deg=cfg.corner_turn), cfg.spacing)
-        self.path = smooth_path(dense, window=cfg.smooth_window, spacing=cfg.spacing) if cfg.smooth_window > 0 else dense
+        self.path = (
+            smooth_path(dense, window=cfg.smooth_window, spacing=cfg.spacing) if cfg.smooth_window > 0 else dense
+        )
         if len(self.path) < 2:
             # a route of one point: the goal is where we are
             self.path = np.vstack([self.path, self.path + 1e-3])
@@ -294,7 +299,7 @@ class PathFollower:
             return 0.0
         s0 = self.progress
         k0 = min(max(int(np.searchsorted(self.cum, s0 - 0.5, side="right")) - 1, 0), len(self.path) - 2)
-        k1 = int(min(np.searchsorted(self.cum, s0 + cfg.offset_window + 0.5, side="right"), len(self.path) - 1))
+        k1 = min(int(np.searchsorted(self.cum, s0 + cfg.offset_window + 0.5, side="right")), len(self.path) - 1)
         # the window's path in legs of about 1 m (the offset is chosen in 5 cm steps: plenty)
         idx = np.unique(np.concatenate([np.arange(k0, k1, 4), [k1]]))
         if len(idx) < 2:
@@ -320,12 +325,14 @@ class PathFollower:
         rows = np.arange(len(points))
         along = cum0[j] + t[rows, j]
         cross = d[j, 0] * rel[rows, j, 1] - d[j, 1] * rel[rows, j, 0]
-        near = (along >= s0) & (along <= s0 + cfg.offset_window) & (np.abs(cross) <= cfg.max_offset + cfg.offset_clearance)
+        near = (
+            (along >= s0) & (along <= s0 + cfg.offset_window) & (np.abs(cross) <= cfg.max_offset + cfg.offset_clearance)
+        )
         if not near.any():
             self.offset_target = 0.0
             return 0.0
         c = cross[near]
-        candidates = np.linspace(-cfg.max_offset, cfg.max_offset, int(round(2 * cfg.max_offset / 0.05)) + 1)
+        candidates = np.linspace(-cfg.max_offset, cfg.max_offset, round(2 * cfg.max_offset / 0.05) + 1)
         room = np.abs(c[None, :] - candidates[:, None]).min(axis=1)
         ok = room >= cfg.offset_clearance
         cost = np.abs(candidates) + 0.5 * np.abs(candidates - self.offset_target)
@@ -395,7 +402,7 @@ class PathFollower:
             v = min(v, self.speed_limit * min(1.0, (1.0 / abs(curvature)) / cfg.regulate_radius))
         # the sharpest bend of the path just ahead
         s_end = self.progress + cfg.curve_window
-        j0, j1 = k, int(min(np.searchsorted(self.cum, s_end, side="right"), len(self.path)))
+        j0, j1 = k, min(int(np.searchsorted(self.cum, s_end, side="right")), len(self.path))
         bend = float(self._bend[j0:j1].max()) if j1 > j0 else 0.0
         if bend > 1e-6:
             v = min(v, math.sqrt(cfg.max_lateral_accel / bend))

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..devices.codec import Codec
-from ..devices.messages import DeviceEvent, LidarScan, Message, WheelCommand
+from ..devices.messages import DeviceEvent, GpsFix, LidarScan, Message, WheelCommand
 from ..devices.motor import CommandKeeper
 from ..devices.nmea import NmeaCodec
 from ..errors import ParameterError
@@ -64,7 +64,9 @@ class Fault:
 class SimMotors:
     """The motor controller's host side on the simulator (see the module docstring)."""
 
-    def __init__(self, sim: Simulator, *, timeout_s: float = 1.0, sink: Callable[[Message], None] | None = None) -> None:
+    def __init__(
+        self, sim: Simulator, *, timeout_s: float = 1.0, sink: Callable[[Message], None] | None = None
+    ) -> None:
         self.sim = sim
         self.keeper = CommandKeeper(timeout_s=timeout_s)
         self.sink = sink
@@ -142,7 +144,9 @@ class HeadlessResult:
     def sim_time(self) -> float:
         return self.sim.time
 
-    def _sim_xy(self, lat: Sequence[float], lon: Sequence[float]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    def _sim_xy(
+        self, lat: Sequence[float] | NDArray[np.float64], lon: Sequence[float] | NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         x, y = self.sim.frame.to_xy(np.asarray(lat, dtype=float), np.asarray(lon, dtype=float))
         return np.atleast_1d(x), np.atleast_1d(y)
 
@@ -250,7 +254,9 @@ def _scripted_distance(sim: Simulator, px: float, py: float) -> float:
     if len(segs):
         a, b = segs[:, :2], segs[:, 2:]
         d = b - a
-        t = np.clip(((px - a[:, 0]) * d[:, 0] + (py - a[:, 1]) * d[:, 1]) / np.maximum((d * d).sum(axis=1), 1e-12), 0, 1)
+        t = np.clip(
+            ((px - a[:, 0]) * d[:, 0] + (py - a[:, 1]) * d[:, 1]) / np.maximum((d * d).sum(axis=1), 1e-12), 0, 1
+        )
         best = min(best, float(np.min(np.hypot(a[:, 0] + t * d[:, 0] - px, a[:, 1] + t * d[:, 1] - py))))
     return best
 
@@ -398,8 +404,10 @@ def run_headless(
                 if device in dead:
                     continue
                 th = epoch + r.t
-                if device == "gps" and r.detail is not None and r.message.mode >= 2:  # type: ignore[union-attr]
-                    trace.gps_errors.append((r.t, r.detail.error_east, r.detail.error_north, float(r.message.status or 0)))  # type: ignore[union-attr]
+                if device == "gps" and r.detail is not None and isinstance(r.message, GpsFix) and r.message.mode >= 2:
+                    trace.gps_errors.append(
+                        (r.t, r.detail.error_east, r.detail.error_north, float(r.message.status or 0))
+                    )
                 if device == "lidar":
                     assert isinstance(r.message, LidarScan)
                     if recorder is not None:
@@ -414,7 +422,7 @@ def run_headless(
                     # the receiver's bytes through the driver's decoder: gpsd-like fixes, GST
                     for msg in codecs[device].feed(encode_reading(r), th):
                         sink(msg)
-                else:
+                elif not isinstance(r.message, GroundTruth):
                     sink(r.message)  # the line protocols decode to exactly these messages
                 if device == "touch":
                     touch_at = r.t
@@ -473,5 +481,7 @@ def _trace(trace: Trace, drive: Drive, sim: Simulator) -> None:
     trace.scripted_distance.append(
         _scripted_distance(sim, sim.x + lx * c - ly * s, sim.y + lx * s + ly * c) if sim.obstacles else math.inf
     )
-    trace.scripted_in_way.append(_scripted_in_way(sim, drive.lidar.body_half_width + 0.05) if sim.obstacles else math.inf)
+    trace.scripted_in_way.append(
+        _scripted_in_way(sim, drive.lidar.body_half_width + 0.05) if sim.obstacles else math.inf
+    )
     trace.state.append(drive.state)

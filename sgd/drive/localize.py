@@ -75,7 +75,9 @@ class LocalizationResult:
         return self.rows[-1].estimate
 
 
-def _pick(topics: dict[str, str], schema: str, preferred: tuple[str, ...], *, exclude: tuple[str, ...] = ()) -> str | None:
+def _pick(
+    topics: dict[str, str], schema: str, preferred: tuple[str, ...], *, exclude: tuple[str, ...] = ()
+) -> str | None:
     candidates = sorted(t for t, s in topics.items() if s == schema and t not in exclude)
     for p in preferred:
         if p in candidates:
@@ -142,7 +144,9 @@ def localize_log(
         raise InputError(f"{p}: no IMU stream (sgd.Imu) in the log: the localisation needs the heading")
     if motor_topic is None and odom_topic is None:
         raise InputError(f"{p}: no odometry in the log (sgd.MotorState /motor or sgd.Odometry)")
-    used = {"imu": imu_topic, "odometry": motor_topic or odom_topic}
+    odometry_topic = motor_topic or odom_topic
+    assert odometry_topic is not None
+    used: dict[str, str] = {"imu": imu_topic, "odometry": odometry_topic}
     if gps_topic:
         used["gps"] = gps_topic
 

@@ -124,7 +124,12 @@ class DriveRecorder:
         )
 
     def decision(
-        self, t: float, follow: FollowCommand | None, decision: Decision, wheels: tuple[int, int], obstacle_m: float | None
+        self,
+        t: float,
+        follow: FollowCommand | None,
+        decision: Decision,
+        wheels: tuple[int, int],
+        obstacle_m: float | None,
     ) -> None:
         d = decision.to_dict()
         self._write(

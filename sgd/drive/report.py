@@ -62,7 +62,9 @@ def drive_summary(result: Any) -> dict[str, Any]:
         goal = drive.routes_taken[-1]["waypoints"][-1]
         from ..geo import geodesic_distance_m
 
-        out["truth"] = {"destination_error_m": _round(float(geodesic_distance_m(t.lat, t.lon, goal["lat"], goal["lon"])))}
+        out["truth"] = {
+            "destination_error_m": _round(float(geodesic_distance_m(t.lat, t.lon, goal["lat"], goal["lon"])))
+        }
     return out
 
 

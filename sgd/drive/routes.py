@@ -105,7 +105,9 @@ class ServerRoutes:
         if isinstance(start, str):
             where = parse_place(start)
             if where.kind != "latlon" or where.lat is None or where.lon is None:
-                raise ParameterError(f"--from {start!r}: with --server the start must be lat,lon (the server routes from positions)")
+                raise ParameterError(
+                    f"--from {start!r}: with --server the start must be lat,lon (the server routes from positions)"
+                )
             start = (where.lat, where.lon)
         place = destination_of(dest)
         if place.kind == "latlon":
@@ -114,9 +116,7 @@ class ServerRoutes:
         return dict(self.client.route(start=start, address=dest, profile=profile))
 
     def report_obstacle(self, position: tuple[float, float], next_point: tuple[float, float]) -> dict[str, Any]:
-        return dict(
-            self.client.report_obstacle(position, next_point, kind=self.obstacle_class, robot=self.robot)
-        )
+        return dict(self.client.report_obstacle(position, next_point, kind=self.obstacle_class, robot=self.robot))
 
 
 def open_routes(

@@ -398,7 +398,7 @@ class LidarLayer:
 
     def _nearest(self, curvature: float) -> Obstacle | None:
         """The nearest object in the corridor of the circle with ``curvature`` (1/m) in this scan."""
-        beam, r, px, py = self._echoes
+        beam, _r, px, py = self._echoes
         if beam.size == 0:
             return None
         # what moves gets more room: it may walk into the way before the robot is past
@@ -445,7 +445,7 @@ class LidarLayer:
     def _on_path(self) -> Obstacle | None:
         """The nearest object on the path ahead (the follower's, in base_footprint) in this scan."""
         path = self._path
-        beam, r, px, py = self._echoes
+        beam, _r, px, py = self._echoes
         if path is None or len(path) < 2 or beam.size == 0:
             return None
         # only echoes near the path's box can be near the path
@@ -473,7 +473,11 @@ class LidarLayer:
         distance = along - (cum[k0] + t0[k0])
         moving = self._moving[box] if len(self._moving) == len(px) else np.zeros(len(box), dtype=bool)
         extra = np.where(moving, self.config.moving_margin, 0.0)
-        inside = (gap[rows, j] <= self.body_half_width + self.margin + extra) & (distance >= 0.0) & (distance <= self.slow_distance + 2.0)
+        inside = (
+            (gap[rows, j] <= self.body_half_width + self.margin + extra)
+            & (distance >= 0.0)
+            & (distance <= self.slow_distance + 2.0)
+        )
         full = np.full(len(px), np.inf)
         full[box] = distance
         return self._objects(box[inside], full)
@@ -487,7 +491,9 @@ class LidarLayer:
         """The last scan's echoes within ``max_range`` as (x, y) in base_footprint (m)."""
         r = self._ranges
         valid = (r > 0.05) & (r <= max_range)
-        return np.column_stack([self.mount[0] + r[valid] * self._cos[valid], self.mount[1] + r[valid] * self._sin[valid]])
+        return np.column_stack(
+            [self.mount[0] + r[valid] * self._cos[valid], self.mount[1] + r[valid] * self._sin[valid]]
+        )
 
     def _sweep_clear(self) -> bool:
         r = self._ranges
@@ -554,7 +560,12 @@ class LidarLayer:
                 self._clear_since = None
             if self._stopped_since is not None:
                 return Verdict(
-                    2, self.name, stop=True, factor=0.0, rotate=rotate, reason=f"waiting for the way to clear ({d:.2f} m)"
+                    2,
+                    self.name,
+                    stop=True,
+                    factor=0.0,
+                    rotate=rotate,
+                    reason=f"waiting for the way to clear ({d:.2f} m)",
                 )
         # slowing: for what is on the circle or on the path; stopping (above) only for the circle
         cap = self.speed_cap(d_slow, v_ref) if d_slow > self.stop_distance else self.speed_cap(d, v_ref)
@@ -610,7 +621,9 @@ class FollowerLayer:
         for what, watch in self.inputs.items():
             if not watch.fresh(now):
                 if watch.lost:
-                    return Verdict(9, self.name, stop=True, factor=0.0, rotate=False, stale=True, reason=f"{what}: device lost")
+                    return Verdict(
+                        9, self.name, stop=True, factor=0.0, rotate=False, stale=True, reason=f"{what}: device lost"
+                    )
                 return _stale(9, self.name, what, watch.age(now))
         if self.reason:
             return Verdict(9, self.name, stop=True, factor=0.0, rotate=False, reason=self.reason)

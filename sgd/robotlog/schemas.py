@@ -277,7 +277,10 @@ SCHEMAS: dict[str, dict[str, Any]] = {
             "yaw_rate": (_NUM, "rad/s after the safety levels"),
             "right": ({"type": "integer"}, "Wheel value commanded, right"),
             "left": ({"type": "integer"}, "Wheel value commanded, left"),
-            "active_level": ({"type": "integer"}, "The level that decided (0 touch, 1 user distance, 2 lidar, 9 follower)"),
+            "active_level": (
+                {"type": "integer"},
+                "The level that decided (0 touch, 1 user distance, 2 lidar, 9 follower)",
+            ),
             "active": (_STR, "Its name"),
             "reason": (_STR, "Why"),
             "levels": (

@@ -1,0 +1,175 @@
+"""Validation of ``sgd drive`` on the 20 routes between the five validation points (run on demand).
+
+    python tests/benchmarks/validate_drive.py [--out docs] [--seed 1]
+
+Drives every route to its end, headless, once with the RTK receiver and once with the u-blox 6
+(the same seeds), and prints per-route and pooled figures as Markdown: arrival, distance from
+the destination, cross-track error to the planned route (L-1), fused vs raw GPS position error.
+Writes the plots ``drive_routes.png`` (the true tracks on the park), ``drive_ublox_errors.png``
+(the distribution of the fused and the raw GPS error) and ``drive_ublox_track.png`` (one route:
+truth, estimate, raw fixes) to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+
+from tests import drive_kit as kit
+from tests.test_park_route import VALIDATION_POINTS
+
+
+def drive(job: tuple[str, str, str, int]) -> dict:
+    from sgd.drive.headless import run_headless
+    from sgd.sim import Scenario
+    from sgd.sim.scenario import GnssConfig
+
+    a, b, model, seed = job
+    res = run_headless(
+        Scenario(seed=seed, gnss=GnssConfig(model=model)),  # type: ignore[arg-type]
+        VALIDATION_POINTS[b],
+        start=kit.route_start(a, b),
+        routes=kit.park_routes(),
+        world=kit.park_world(),
+    )
+    tr = res.trace
+    lat, lon = res.drive.frame.to_latlon(np.asarray(tr.est_x), np.asarray(tr.est_y))  # type: ignore[union-attr]
+    ex, ey = res.sim.frame.to_xy(lat, lon)
+    gps = np.asarray(tr.gps_errors)
+    return {
+        "pair": (a, b),
+        "model": model,
+        "state": res.state,
+        "detail": res.drive.detail,
+        "destination_error": res.destination_error(),
+        "cross_track": res.cross_track(),
+        "fused": res.fused_errors(),
+        "gps": res.gps_errors(),
+        "true_xy": np.column_stack([tr.true_x, tr.true_y]),
+        "est_xy": np.column_stack([ex, ey]),
+        "route_xy": [res.route_xy(k) for k in range(len(res.drive.routes_taken))],
+        "gps_t": gps[:, 0] if len(gps) else np.zeros(0),
+        "sim_time": res.sim_time,
+        "wall": res.wall_time,
+        "cycle_p99": float(np.percentile(res.cycle_times, 99)),
+    }
+
+
+def _rms(a: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(a**2))) if a.size else float("nan")
+
+
+def report(runs: list[dict], model: str) -> str:
+    lines = [
+        f"#### {model}",
+        "",
+        "| route | state | to destination m | cross-track p95 m | fused RMS m | raw GPS RMS m |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in runs:
+        a, b = r["pair"]
+        ct = r["cross_track"]
+        lines.append(
+            f"| {a} → {b} | {r['state']} | {r['destination_error']:.2f} | "
+            f"{np.percentile(ct, 95) if ct.size else float('nan'):.2f} | {_rms(r['fused']):.2f} | {_rms(r['gps']):.2f} |"
+        )
+    ct = np.concatenate([r["cross_track"] for r in runs])
+    fused = np.concatenate([r["fused"] for r in runs])
+    raw = np.concatenate([r["gps"] for r in runs])
+    arrived = sum(r["state"] == "arrived" for r in runs)
+    lines += [
+        "",
+        f"pooled: {arrived}/{len(runs)} arrived; cross-track p95 {np.percentile(ct, 95):.3f} m, "
+        f"max {ct.max():.2f} m; fused RMS {_rms(fused):.3f} m vs raw GPS {_rms(raw):.3f} m "
+        f"({100 * (1 - _rms(fused) / _rms(raw)):.0f} % lower); simulated {sum(r['sim_time'] for r in runs):.0f} s",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def plots(rtk: list[dict], ublox: list[dict], out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    world = kit.park_world()
+    fig, axes = plt.subplots(1, 2, figsize=(14, 7.5))
+    for ax, runs, title in ((axes[0], rtk, "RTK"), (axes[1], ublox, "u-blox 6")):
+        for s in world.seg:
+            ax.plot([s[0], s[2]], [s[1], s[3]], color="0.55", lw=0.5)
+        for p in world.path_seg:
+            ax.plot([p[0], p[2]], [p[1], p[3]], color="0.88", lw=2.5, zorder=0)
+        for r in runs:
+            xy = r["true_xy"]
+            ax.plot(xy[:, 0], xy[:, 1], lw=0.8, color="tab:green" if r["state"] == "arrived" else "tab:red")
+        ax.set_title(f"{title}: the 20 drives (green arrived, red stopped)")
+        ax.set_aspect("equal")
+        ax.set_xlabel("m east")
+        ax.set_ylabel("m north")
+    fig.tight_layout()
+    fig.savefig(out / "drive_routes.png", dpi=90)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fused = np.concatenate([r["fused"] for r in ublox])
+    raw = np.concatenate([r["gps"] for r in ublox])
+    for data, label in (
+        (raw, f"raw GPS fixes (RMS {_rms(raw):.2f} m)"),
+        (fused, f"fused estimate (RMS {_rms(fused):.2f} m)"),
+    ):
+        x = np.sort(data)
+        ax.plot(x, np.arange(1, len(x) + 1) / len(x), label=label)
+    ax.set_xscale("log")
+    ax.set_xlabel("horizontal position error, m")
+    ax.set_ylabel("share of the time")
+    ax.set_title("u-blox 6, 20 drives in Lohmühlenpark (simulated multipath)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "drive_ublox_errors.png", dpi=90)
+    plt.close(fig)
+
+    worst = max(ublox, key=lambda r: _rms(r["gps"]))
+    fig, ax = plt.subplots(figsize=(8, 8))
+    for s in world.seg:
+        ax.plot([s[0], s[2]], [s[1], s[3]], color="0.55", lw=0.6)
+    for k, rxy in enumerate(worst["route_xy"]):
+        ax.plot(rxy[:, 0], rxy[:, 1], "--", color="0.3", lw=1, label="planned route" if k == 0 else None)
+    ax.plot(worst["true_xy"][:, 0], worst["true_xy"][:, 1], color="tab:green", lw=1.2, label="truth")
+    ax.plot(worst["est_xy"][:, 0], worst["est_xy"][:, 1], color="tab:blue", lw=1, label="fused estimate")
+    a, b = worst["pair"]
+    ax.set_title(f"u-blox 6: {a} → {b}\nfused RMS {_rms(worst['fused']):.2f} m, raw GPS RMS {_rms(worst['gps']):.2f} m")
+    xy = worst["true_xy"]
+    ax.set_xlim(xy[:, 0].min() - 30, xy[:, 0].max() + 30)
+    ax.set_ylim(xy[:, 1].min() - 30, xy[:, 1].max() + 30)
+    ax.set_aspect("equal")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "drive_ublox_track.png", dpi=90)
+    plt.close(fig)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--out", type=Path, default=Path("docs"))
+    parser.add_argument("--seed", type=int, default=1)
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    rtk = kit.batch(drive, [(a, b, "rtk", args.seed) for a, b in kit.PAIRS])
+    ublox = kit.batch(drive, [(a, b, "ublox6", args.seed) for a, b in kit.PAIRS])
+    print(report(rtk, "RTK (u-blox ZED-F9P class)"))
+    print(report(ublox, "u-blox 6 (NL-602U)"))
+    plots(rtk, ublox, args.out)
+    print(f"wall time {time.perf_counter() - t0:.0f} s on {kit.workers()} processes")
+
+
+if __name__ == "__main__":
+    main()
