@@ -400,6 +400,8 @@ def run_headless(
                 if device == "truth":
                     if keep_truth:
                         trace.truth.append(r.message)  # type: ignore[arg-type]
+                    if recorder is not None:
+                        recorder.truth(r.message, epoch + r.t)
                     continue
                 if device in dead:
                     continue
