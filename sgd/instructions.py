@@ -208,6 +208,27 @@ def _point_at(xs: list[float], ys: list[float], cum: list[float], s: float) -> t
     return xs[lo] + f * (xs[hi] - xs[lo]), ys[lo] + f * (ys[hi] - ys[lo])
 
 
+def _points_along(xs: list[float], ys: list[float], cum: list[float], at: list[float]) -> list[tuple[float, float]]:
+    """:func:`_point_at` for arc lengths that never decrease, in one sweep (the same points)."""
+    out: list[tuple[float, float]] = []
+    last = len(cum) - 1
+    lo = 0
+    for s in at:
+        if s <= 0:
+            out.append((xs[0], ys[0]))
+            continue
+        if s >= cum[-1]:
+            out.append((xs[-1], ys[-1]))
+            continue
+        while lo + 1 < last and cum[lo + 1] <= s:  # the last segment start at or before s
+            lo += 1
+        hi = lo + 1
+        span = cum[hi] - cum[lo]
+        f = (s - cum[lo]) / span if span > 0 else 0.0
+        out.append((xs[lo] + f * (xs[hi] - xs[lo]), ys[lo] + f * (ys[hi] - ys[lo])))
+    return out
+
+
 def instructions_for_route(route: Route, *, lang: str = "en") -> list[Instruction]:
     """The instructions of a route (see the module docstring)."""
     t = text_for(lang)
@@ -274,9 +295,11 @@ def instructions_for_route(route: Route, *, lang: str = "en") -> list[Instructio
     degree = _centre_degree(g)
     # the turn at each node, over a window, and only the strongest of nearby turns
     turns = [0.0] * len(centre)
+    before = _points_along(xs, ys, cum, [c - TURN_WINDOW_M for c in cum])
+    after = _points_along(xs, ys, cum, [c + TURN_WINDOW_M for c in cum])
     for i in range(1, len(centre) - 1):
-        ax, ay = _point_at(xs, ys, cum, cum[i] - TURN_WINDOW_M)
-        bx, by = _point_at(xs, ys, cum, cum[i] + TURN_WINDOW_M)
+        ax, ay = before[i]
+        bx, by = after[i]
         heading_in = math.atan2(ys[i] - ay, xs[i] - ax)
         heading_out = math.atan2(by - ys[i], bx - xs[i])
         turns[i] = math.degrees((heading_out - heading_in + math.pi) % (2 * math.pi) - math.pi)

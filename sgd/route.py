@@ -42,6 +42,7 @@ if TYPE_CHECKING:
 __all__ = ["LaneChange", "Route", "route_geojson", "route_gpx", "route_text"]
 
 _NODE_KINDS = ("centre", "interpolated", "lane")
+_SEGMENT_CACHE_MAX = 200_000  # edges whose JSON a graph keeps (a few hundred bytes each)
 _EDGE_KINDS = ("centre", "lane", "link", "ring")
 
 
@@ -198,46 +199,64 @@ class Route:
             "snap_m": round(snap.distance_m, 2),
         }
 
+    def _segments_json(self) -> list[dict[str, Any]]:
+        """One dict per step. What depends only on the edge is built once per graph and copied
+        out (a map server answers many routes over the same edges); the cost is added per route."""
+        g = self.graph
+        cache: dict[int, dict[str, Any]] = g.__dict__.setdefault("_segment_json", {})
+        missing = [e for e in dict.fromkeys(self.edges) if e not in cache]
+        if missing:
+            e = np.asarray(missing, dtype=np.int64)
+            src = np.searchsorted(g.indptr, e, side="right") - 1
+            columns = zip(
+                missing,
+                g.node_id[src].tolist(),
+                g.node_id[g.target[e]].tolist(),
+                g.length[e].tolist(),
+                g.edge_kind[e].tolist(),
+                g.side[e].tolist(),
+                g.highway[e].tolist(),
+                g.surface[e].tolist(),
+                g.width[e].tolist(),
+                g.slope[e].tolist(),
+                g.hazard[e].tolist(),
+                g.way_name[e].tolist(),
+                strict=True,
+            )
+            built = {
+                edge: {
+                    "from": source,
+                    "to": target,
+                    "length_m": round(length, 3),
+                    "kind": _EDGE_KINDS[kind],
+                    "side": "right" if side < 0 else "left" if side > 0 else "centre",
+                    "highway": g.highway_names[highway] or None,
+                    "surface": g.surface_names[surface] or None,
+                    "width": _num(width),
+                    "slope": _num(slope),
+                    "hazard": _num(hazard),
+                    "name": g.way_names[name] or None,
+                }
+                for edge, source, target, length, kind, side, highway, surface, width, slope, hazard, name in columns
+            }
+            if len(cache) + len(built) <= _SEGMENT_CACHE_MAX:  # bounded for big maps
+                cache.update(built)
+            else:
+                cache = {**cache, **built}
+        costs = self.costs.cost[np.asarray(self.edges, dtype=np.int64)].tolist()
+        return [{**cache[e], "cost": round(c, 4)} for e, c in zip(self.edges, costs, strict=True)]
+
     def to_json(self, *, lang: str = "en") -> dict[str, Any]:
         g = self.graph
-        # Columns fetched at once (numpy scalars one by one are slow; a map server does this a lot).
-        e = np.asarray(self.edges, dtype=np.int64)
         p = np.asarray(self.path, dtype=np.int64)
-        ids = g.node_id[p].tolist()
-        columns = zip(
-            g.length[e].tolist(),
-            g.edge_kind[e].tolist(),
-            g.side[e].tolist(),
-            g.highway[e].tolist(),
-            g.surface[e].tolist(),
-            g.width[e].tolist(),
-            g.slope[e].tolist(),
-            g.hazard[e].tolist(),
-            g.way_name[e].tolist(),
-            self.costs.cost[e].tolist(),
-            strict=True,
-        )
-        segments = [
-            {
-                "from": ids[k],
-                "to": ids[k + 1],
-                "length_m": round(length, 3),
-                "kind": _EDGE_KINDS[kind],
-                "side": "right" if side < 0 else "left" if side > 0 else "centre",
-                "highway": g.highway_names[highway] or None,
-                "surface": g.surface_names[surface] or None,
-                "width": _num(width),
-                "slope": _num(slope),
-                "hazard": _num(hazard),
-                "name": g.way_names[name] or None,
-                "cost": round(cost, 4),
-            }
-            for k, (length, kind, side, highway, surface, width, slope, hazard, name, cost) in enumerate(columns)
-        ]
+        # columns fetched at once: numpy scalars one by one are slow, and a map server does this a lot
         waypoints = [
             {"node": node, "lat": lat, "lon": lon, "kind": _NODE_KINDS[kind]}
-            for node, lat, lon, kind in zip(ids, g.lat[p].tolist(), g.lon[p].tolist(), g.kind[p].tolist(), strict=True)
+            for node, lat, lon, kind in zip(
+                g.node_id[p].tolist(), g.lat[p].tolist(), g.lon[p].tolist(), g.kind[p].tolist(), strict=True
+            )
         ]
+        segments = self._segments_json()
         return {
             "schema": "sgd.route/1",
             "profile": self.profile.name,
