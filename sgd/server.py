@@ -371,7 +371,7 @@ def _when(request: dict[str, Any], now: float) -> float:
 
 
 class _Connection:
-    __slots__ = ("peer", "reader", "requests", "writer")
+    __slots__ = ("busy", "peer", "reader", "requests", "writer")
 
     def __init__(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         self.reader = reader
@@ -379,6 +379,7 @@ class _Connection:
         peer = writer.get_extra_info("peername")
         self.peer = f"{peer[0]}:{peer[1]}" if isinstance(peer, tuple) and len(peer) >= 2 else str(peer)
         self.requests = 0
+        self.busy = False  # handling a request (a shutdown lets it finish)
 
 
 class _Closed(Exception):
@@ -434,7 +435,7 @@ class MapServer:
         self._pool: concurrent.futures.ThreadPoolExecutor | None = None
         self._db_pool: concurrent.futures.ThreadPoolExecutor | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._connections: set[asyncio.Task[None]] = set()
+        self._connections: dict[asyncio.Task[None], _Connection] = {}
         self._pending = 0
         self._requests = 0
         self._started = 0.0
@@ -443,6 +444,7 @@ class MapServer:
         self._last_reload_error: str | None = None
         self._map_stamp: tuple[int, int] | None = None
         self._loopback_only = is_loopback(self.config.host)
+        self._closing = False
 
     # -- life cycle ----------------------------------------------------------------------------
 
@@ -541,6 +543,11 @@ class MapServer:
             self._watch_task = None
         if self._server is not None:
             self._server.close()
+        # connections waiting for their next request go at once; those in a request may finish it
+        self._closing = True
+        for task, conn in list(self._connections.items()):
+            if not conn.busy:
+                task.cancel()
         tasks = list(self._connections)
         if tasks:
             _done, waiting = await asyncio.wait(tasks, timeout=grace_s)
@@ -730,7 +737,7 @@ class MapServer:
                 await asyncio.wait_for(writer.drain(), 1.0)
             await self._close_writer(writer)
             return
-        self._connections.add(task)
+        self._connections[task] = conn
         try:
             await self._serve(conn)
         except (ConnectionError, _Closed, asyncio.IncompleteReadError):
@@ -740,7 +747,7 @@ class MapServer:
         except Exception:
             log.exception("peer=%s: connection failed", conn.peer)
         finally:
-            self._connections.discard(task)
+            self._connections.pop(task, None)
             await self._close_writer(writer)
 
     async def _close_writer(self, writer: asyncio.StreamWriter) -> None:
@@ -763,7 +770,7 @@ class MapServer:
         skipping = False  # inside the rest of a too-long line
         deadline: float | None = None  # when the begun request must be complete
         loop = asyncio.get_running_loop()
-        while True:
+        while not self._closing:
             newline = buffer.find(b"\n")
             if newline >= 0:
                 line = bytes(buffer[:newline])
@@ -824,6 +831,13 @@ class MapServer:
     async def _handle_line(self, conn: _Connection, line: bytes) -> None:
         if not line.strip():
             return  # blank lines are keep-alives, not requests
+        conn.busy = True
+        try:
+            await self._handle_request(conn, line)
+        finally:
+            conn.busy = False
+
+    async def _handle_request(self, conn: _Connection, line: bytes) -> None:
         t0 = time.perf_counter()
         self._requests += 1
         conn.requests += 1

@@ -476,3 +476,13 @@ def test_one_log_line_per_request(make_server: MakeServer, caplog: pytest.LogCap
     assert len(lines) == 3
     assert "id=7 mode=route outcome=ok ms=" in lines[0] and "bytes=" in lines[0]
     assert "mode=- outcome=bad_json" in lines[1] and "mode=health outcome=ok" in lines[2]
+
+
+def test_shutdown_closes_idle_connections_at_once(make_server: MakeServer) -> None:
+    server = make_server()
+    with LineClient(server.port) as robot:
+        assert robot.ask(b'{"mode": 5}')["ok"]
+        t0 = time.monotonic()
+        server.stop()  # a robot that keeps its connection open does not hold the shutdown up
+        assert time.monotonic() - t0 < 2.0
+        assert robot.closed_by_server()
