@@ -9,10 +9,15 @@
  * its own workspace) can route at once.
  *
  * astar(indptr, target, cost, x, y, source, targets, h_scale, g, parent, seen, closed,
- *       generation, blocked_nodes=None, blocked_edges=None) -> (cost, target_index, path)
+ *       generation, blocked_nodes=None, blocked_edges=None, lm_from=None, lm_to=None, k=0)
+ *       -> (cost, target_index, path)
  *
  * - cost[e] is the cost of edge e (inf = impassable); h(v) = h_scale * min_t |v - t|
  *   must be admissible: h_scale <= min_e cost[e] / length[e].
+ * - lm_from/lm_to (float64, N rows of k landmarks, row-major) add the ALT bound
+ *   max_l max(d(L,t) - d(L,v), d(v,L) - d(t,L)) for landmark distances computed on costs
+ *   no larger than `cost` (so the bound stays a lower bound). inf entries mean
+ *   "unreachable" and are handled so that the bound is never wrong.
  * - returns (inf, -1, None) when no target is reachable.
  */
 #define PY_SSIZE_T_CLEAN
@@ -69,6 +74,28 @@ static HeapItem heap_pop(Heap *h) {
     return top;
 }
 
+/* h(v) = min over targets of max(euclidean bound, ALT bounds); inf when no target is reachable */
+static double heuristic(int32_t v, const double *x, const double *y, const double *tx, const double *ty,
+                        const int32_t *targets, Py_ssize_t k, double h_scale, const double *lm_from,
+                        const double *lm_to, Py_ssize_t kl) {
+    double h = INFINITY;
+    for (Py_ssize_t t = 0; t < k; t++) {
+        double best = hypot(x[v] - tx[t], y[v] - ty[t]) * h_scale;
+        if (kl > 0) {
+            const double *fv = lm_from + (size_t)v * kl, *ft = lm_from + (size_t)targets[t] * kl;
+            const double *lv = lm_to + (size_t)v * kl, *lt = lm_to + (size_t)targets[t] * kl;
+            for (Py_ssize_t l = 0; l < kl; l++) {
+                double a = ft[l] - fv[l]; /* d(L,t) - d(L,v); NaN (inf - inf) compares false */
+                double b = lv[l] - lt[l]; /* d(v,L) - d(t,L) */
+                if (a > best) best = a;
+                if (b > best) best = b;
+            }
+        }
+        if (best < h) h = best;
+    }
+    return h;
+}
+
 typedef struct {
     Py_buffer view;
     int held;
@@ -94,19 +121,20 @@ static void release(Buf *b) {
 
 static PyObject *astar(PyObject *self, PyObject *args, PyObject *kwargs) {
     static char *keywords[] = {"indptr", "target", "cost", "x", "y", "source", "targets", "h_scale", "g",
-                               "parent", "seen", "closed", "generation", "blocked_nodes", "blocked_edges", NULL};
+                               "parent", "seen", "closed", "generation", "blocked_nodes", "blocked_edges",
+                               "lm_from", "lm_to", "k", NULL};
     PyObject *o_indptr, *o_target, *o_cost, *o_x, *o_y, *o_targets, *o_g, *o_parent, *o_seen, *o_closed;
-    PyObject *o_bn = Py_None, *o_be = Py_None;
-    Py_ssize_t source;
+    PyObject *o_bn = Py_None, *o_be = Py_None, *o_lf = Py_None, *o_lt = Py_None;
+    Py_ssize_t source, kl = 0;
     double h_scale;
     unsigned int generation;
-    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "OOOOOnOdOOOOI|OO", keywords, &o_indptr, &o_target, &o_cost, &o_x,
+    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "OOOOOnOdOOOOI|OOOOn", keywords, &o_indptr, &o_target, &o_cost, &o_x,
                                      &o_y, &source, &o_targets, &h_scale, &o_g, &o_parent, &o_seen, &o_closed,
-                                     &generation, &o_bn, &o_be))
+                                     &generation, &o_bn, &o_be, &o_lf, &o_lt, &kl))
         return NULL;
 
-    Buf b_indptr, b_target, b_cost, b_x, b_y, b_targets, b_g, b_parent, b_seen, b_closed, b_bn, b_be;
-    Buf *all[] = {&b_indptr, &b_target, &b_cost, &b_x, &b_y, &b_targets, &b_g, &b_parent, &b_seen, &b_closed, &b_bn, &b_be};
+    Buf b_indptr, b_target, b_cost, b_x, b_y, b_targets, b_g, b_parent, b_seen, b_closed, b_bn, b_be, b_lf, b_lt;
+    Buf *all[] = {&b_indptr, &b_target, &b_cost, &b_x, &b_y, &b_targets, &b_g, &b_parent, &b_seen, &b_closed, &b_bn, &b_be, &b_lf, &b_lt};
     for (size_t i = 0; i < sizeof(all) / sizeof(all[0]); i++) all[i]->held = 0;
     PyObject *result = NULL;
     if (get_buffer(o_indptr, &b_indptr, 8, "indptr", 0) < 0 || get_buffer(o_target, &b_target, 4, "target", 0) < 0 ||
@@ -114,7 +142,8 @@ static PyObject *astar(PyObject *self, PyObject *args, PyObject *kwargs) {
         get_buffer(o_y, &b_y, 8, "y", 0) < 0 || get_buffer(o_targets, &b_targets, 4, "targets", 0) < 0 ||
         get_buffer(o_g, &b_g, 8, "g", 1) < 0 || get_buffer(o_parent, &b_parent, 4, "parent", 1) < 0 ||
         get_buffer(o_seen, &b_seen, 4, "seen", 1) < 0 || get_buffer(o_closed, &b_closed, 4, "closed", 1) < 0 ||
-        get_buffer(o_bn, &b_bn, 1, "blocked_nodes", 0) < 0 || get_buffer(o_be, &b_be, 1, "blocked_edges", 0) < 0)
+        get_buffer(o_bn, &b_bn, 1, "blocked_nodes", 0) < 0 || get_buffer(o_be, &b_be, 1, "blocked_edges", 0) < 0 ||
+        get_buffer(o_lf, &b_lf, 8, "lm_from", 0) < 0 || get_buffer(o_lt, &b_lt, 8, "lm_to", 0) < 0)
         goto done;
 
     Py_ssize_t n = b_x.view.len / 8;
@@ -122,7 +151,8 @@ static PyObject *astar(PyObject *self, PyObject *args, PyObject *kwargs) {
     Py_ssize_t k = b_targets.view.len / 4;
     if (b_indptr.view.len / 8 != n + 1 || b_y.view.len / 8 != n || b_cost.view.len / 8 != e ||
         b_g.view.len / 8 < n || b_parent.view.len / 4 < n || b_seen.view.len / 4 < n || b_closed.view.len / 4 < n ||
-        (b_bn.held && b_bn.view.len < n) || (b_be.held && b_be.view.len < e)) {
+        (b_bn.held && b_bn.view.len < n) || (b_be.held && b_be.view.len < e) || kl < 0 ||
+        (kl > 0 && (!b_lf.held || !b_lt.held || b_lf.view.len / 8 != n * kl || b_lt.view.len / 8 != n * kl))) {
         PyErr_SetString(PyExc_ValueError, "array lengths do not match the graph");
         goto done;
     }
@@ -142,6 +172,8 @@ static PyObject *astar(PyObject *self, PyObject *args, PyObject *kwargs) {
     uint32_t *closed = (uint32_t *)b_closed.view.buf;
     const uint8_t *blocked_nodes = b_bn.held ? (const uint8_t *)b_bn.view.buf : NULL;
     const uint8_t *blocked_edges = b_be.held ? (const uint8_t *)b_be.view.buf : NULL;
+    const double *lm_from = kl > 0 ? (const double *)b_lf.view.buf : NULL;
+    const double *lm_to = kl > 0 ? (const double *)b_lt.view.buf : NULL;
     for (Py_ssize_t t = 0; t < k; t++) {
         if (targets[t] < 0 || targets[t] >= n) {
             PyErr_SetString(PyExc_ValueError, "targets out of range");
@@ -176,12 +208,8 @@ static PyObject *astar(PyObject *self, PyObject *args, PyObject *kwargs) {
     g[s] = 0.0;
     parent[s] = -1;
     {
-        double h = INFINITY;
-        for (Py_ssize_t t = 0; t < k; t++) {
-            double d = hypot(x[s] - tx[t], y[s] - ty[t]);
-            if (d < h) h = d;
-        }
-        if (heap_push(&heap, h * h_scale, s) < 0) failed = 1;
+        double h = heuristic(s, x, y, tx, ty, targets, k, h_scale, lm_from, lm_to, kl);
+        if (heap_push(&heap, h < INFINITY ? h : 0.0, s) < 0) failed = 1;
     }
     while (!failed && heap.size > 0) {
         HeapItem item = heap_pop(&heap);
@@ -207,12 +235,9 @@ static PyObject *astar(PyObject *self, PyObject *args, PyObject *kwargs) {
             seen[v] = generation;
             g[v] = gv;
             parent[v] = u;
-            double h = INFINITY;
-            for (Py_ssize_t t = 0; t < k; t++) {
-                double d = hypot(x[v] - tx[t], y[v] - ty[t]);
-                if (d < h) h = d;
-            }
-            if (heap_push(&heap, gv + h * h_scale, v) < 0) {
+            double h = heuristic(v, x, y, tx, ty, targets, k, h_scale, lm_from, lm_to, kl);
+            if (!(h < INFINITY)) continue; /* no target can be reached from v */
+            if (heap_push(&heap, gv + h, v) < 0) {
                 failed = 1;
                 break;
             }

@@ -43,6 +43,7 @@ from .profiles import Limits, Profile, ProfileSet, builtin_profiles
 
 if TYPE_CHECKING:
     from .addresses import AddressBook
+    from .landmarks import Landmarks
     from .route import Route
 
 __all__ = [
@@ -63,6 +64,8 @@ except ImportError:  # pragma: no cover - only without a compiler at install tim
     _astar_c = None
     log.debug("sgd._astar is not built; using the pure-Python A*")
 
+#: Graphs with at least this many nodes route with ALT landmarks by default.
+LANDMARK_MIN_NODES = 50_000
 _LATLON = re.compile(r"^\s*([-+]?\d+(?:\.\d+)?)\s*[,; ]\s*([-+]?\d+(?:\.\d+)?)\s*$")
 
 
@@ -230,8 +233,13 @@ class Router:
     graph: NavGraph
     profiles: ProfileSet = field(default_factory=builtin_profiles)
     addresses: AddressBook | None = None
+    landmarks: int | None = None
 
     def __post_init__(self) -> None:
+        # ALT landmarks pay off on big graphs; on the park the plain heuristic is faster overall
+        if self.landmarks is None:
+            self.landmarks = 8 if self.graph.n_nodes >= LANDMARK_MIN_NODES else 0
+        self._landmarks: dict[tuple[str, int], Landmarks] = {}
         self._lock = threading.Lock()
         self._costs: dict[tuple[str, int, tuple[bool, ...]], EdgeCosts] = {}
         self._local = threading.local()
@@ -252,6 +260,22 @@ class Router:
                 if len(self._costs) > 64:
                     self._costs.clear()
                 cached = self._costs[key] = edge_costs(self.graph, profile, at=at)
+        return cached
+
+    def landmarks_for(self, profile: Profile) -> Landmarks | None:
+        """The ALT landmarks of a profile (computed once, on costs without closures)."""
+        if not self.landmarks:
+            return None
+        key = (profile.name, id(profile))
+        with self._lock:
+            cached = self._landmarks.get(key)
+        if cached is None:
+            from .landmarks import landmarks_for
+
+            open_costs = edge_costs(self.graph, profile, at=0.0, closures=False)
+            cached = landmarks_for(self.graph, open_costs.cost, k=self.landmarks)
+            with self._lock:
+                self._landmarks[key] = cached
         return cached
 
     # -- snapping ------------------------------------------------------------------------
@@ -409,8 +433,12 @@ class Router:
         *,
         blocked_nodes: NDArray[np.uint8] | None = None,
         blocked_edges: NDArray[np.uint8] | None = None,
+        landmarks: Landmarks | None = None,
     ) -> tuple[float, int, list[int] | None]:
-        """(cost, index into targets, node path) of the cheapest route; (inf, -1, None) if none."""
+        """(cost, index into targets, node path) of the cheapest route; (inf, -1, None) if none.
+
+        ``landmarks`` must come from costs no larger than ``costs`` (see :mod:`sgd.landmarks`).
+        """
         g = self.graph
         if _astar_c is None:
             return astar_python(
@@ -433,6 +461,9 @@ class Router:
             ws.next_generation(),
             blocked_nodes,
             blocked_edges,
+            landmarks.from_l if landmarks is not None else None,
+            landmarks.to_l if landmarks is not None else None,
+            landmarks.k if landmarks is not None else 0,
         )
         return result
 

@@ -256,3 +256,32 @@ def test_heuristic_stays_admissible_with_factors_below_one() -> None:
     )
     for s, t in ((0, graph.n_nodes - 1), (5, 17), (30, 2)):
         assert test_astar.search(costs, s, [t])[0] == pytest.approx(float(dijkstra(matrix, indices=s)[t]), rel=1e-9)
+
+
+def test_landmarks_keep_routes_optimal() -> None:
+    """ALT bounds (forced on a small graph) give the same costs as Dijkstra, closures included."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    graph = grid_city()
+    router = Router(graph, landmarks=4)
+    profile = builtin_profiles().get("default")
+    landmarks = router.landmarks_for(profile)
+    assert landmarks is not None and landmarks.k == 4 and landmarks.from_l.shape == (graph.n_nodes, 4)
+    costs = edge_costs(graph, profile, at=NOW)
+    # an obstacle makes some edges dearer than the landmarks assumed: bounds must still hold
+    blocked = np.zeros(graph.n_edges, dtype=np.uint8)
+    blocked[::17] = 1
+    finite = np.isfinite(costs.cost) & (blocked == 0)
+    matrix = csr_matrix(
+        (costs.cost[finite], (graph.source()[finite], graph.target[finite])), shape=(graph.n_nodes,) * 2
+    )
+    rng = np.random.default_rng(3)
+    for _ in range(80):
+        s, t = (int(v) for v in rng.integers(0, graph.n_nodes, 2))
+        expected = float(dijkstra(matrix, indices=s)[t])
+        got, _, path = router.search(costs, s, [t], blocked_edges=blocked, landmarks=landmarks)
+        if math.isinf(expected):
+            assert path is None
+        else:
+            assert got == pytest.approx(expected, rel=1e-9)

@@ -17,7 +17,6 @@ Run on demand: ``python tests/benchmarks/bench_route.py [--city DIR_WITH_city.np
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import time
 from collections.abc import Callable
@@ -68,12 +67,22 @@ def report(name: str, rows: list[tuple[str, list[float], str]]) -> None:
 
 def bench(graph: NavGraph, label: str, n_pairs: int, peer_pairs: int, *, with_route: Router | None = None) -> None:
     router = Router(graph)
-    costs = edge_costs(graph, builtin_profiles().get("default"), at=NOW)
+    profile = builtin_profiles().get("default")
+    costs = edge_costs(graph, profile, at=NOW)
+    t0 = time.perf_counter()
+    landmarks = router.landmarks_for(profile)
+    prep = time.perf_counter() - t0
     # pairs the profile can walk between (steps, kerbs and barriers can cut some off)
     candidates = pairs_in_largest_component(graph, 2 * n_pairs, seed=7)
-    pairs = [(s, t) for s, t in candidates if np.isfinite(router.search(costs, s, [t])[0])][:n_pairs]
-    sgd_times, sgd_costs = timed(lambda s, t: router.search(costs, s, [t])[0], pairs)
-    rows: list[tuple[str, list[float], str]] = [("sgd A* (C, in-process)", sgd_times, f"{n_pairs} pairs")]
+    pairs = [(s, t) for s, t in candidates if np.isfinite(router.search(costs, s, [t], landmarks=landmarks)[0])][
+        :n_pairs
+    ]
+    sgd_times, sgd_costs = timed(lambda s, t: router.search(costs, s, [t], landmarks=landmarks)[0], pairs)
+    note = f"{len(pairs)} pairs" + (f"; {landmarks.k} landmarks, preprocessing {prep:.1f} s" if landmarks else "")
+    rows: list[tuple[str, list[float], str]] = [("sgd A* (C, in-process)", sgd_times, note)]
+    if landmarks is not None:
+        plain, _ = timed(lambda s, t: router.search(costs, s, [t])[0], pairs[: max(20, len(pairs) // 5)])
+        rows.append(("sgd A* without landmarks", plain, "straight-line heuristic only"))
     if with_route is not None:
         g = with_route.graph
         lat, lon = g.lat, g.lon
@@ -100,7 +109,9 @@ def bench(graph: NavGraph, label: str, n_pairs: int, peer_pairs: int, *, with_ro
     build = time.perf_counter() - t0
     x, y, h = graph.x, graph.y, costs.h_scale
     nx_times, nx_costs = timed(
-        lambda s, t: nx.astar_path_length(nxg, s, t, heuristic=lambda a, b: h * float(np.hypot(x[a] - x[b], y[a] - y[b])), weight="weight"),
+        lambda s, t: nx.astar_path_length(
+            nxg, s, t, heuristic=lambda a, b: h * float(np.hypot(x[a] - x[b], y[a] - y[b])), weight="weight"
+        ),
         few,
     )
     _agree(nx_costs, check, "networkx")
@@ -118,14 +129,16 @@ def bench(graph: NavGraph, label: str, n_pairs: int, peer_pairs: int, *, with_ro
 
         ig = igraph.Graph(n=graph.n_nodes, edges=list(zip(src.tolist(), dst.tolist(), strict=True)), directed=True)
         ig.es["w"] = w.tolist()
-        ig_times, ig_costs = timed(lambda s, t: float(ig.distances(source=s, target=t, weights="w", mode="out")[0][0]), few)
+        ig_times, ig_costs = timed(
+            lambda s, t: float(ig.distances(source=s, target=t, weights="w", mode="out")[0][0]), few
+        )
         _agree(ig_costs, check, "igraph")
         rows.append(("igraph.distances (Dijkstra)", ig_times, f"{len(few)} pairs"))
     except ImportError:
         print("  igraph: not installed")
     try:
-        import pandas as pd
         import pandana
+        import pandas as pd
 
         t0 = time.perf_counter()
         net = pandana.Network(
@@ -158,12 +171,20 @@ def main() -> None:
     parser.add_argument("--city", type=Path, help="directory holding city.npz (from bench_mesh.py --keep)")
     args = parser.parse_args()
     park = load_map()
-    bench(park.graph, "meshed park (embedded default map)", args.pairs, args.peer_pairs, with_route=Router(park.graph, addresses=park.addresses))
+    bench(
+        park.graph,
+        "meshed park (embedded default map)",
+        args.pairs,
+        args.peer_pairs,
+        with_route=Router(park.graph, addresses=park.addresses),
+    )
     if args.city is not None:
         city = load_graph(args.city / "city.npz")
         bench(city, "synthetic city", min(args.pairs, 300), min(args.peer_pairs, 20))
     else:
-        print(f"\n(no --city: run bench_mesh.py --keep DIR first for the city figures; park graph {data_path('lohmuehlenpark.npz')})")
+        print(
+            f"\n(no --city: run bench_mesh.py --keep DIR first for the city figures; park graph {data_path('lohmuehlenpark.npz')})"
+        )
     sys.stdout.flush()
 
 
