@@ -189,7 +189,14 @@ class NavGraph:
         return {"centre": int(kinds[0]), "lane": int(kinds[1]), "link": int(kinds[2]), "ring": int(kinds[3])}
 
     def components(self, *, centre_only: bool = False) -> NDArray[np.int32]:
-        """Connected-component label per node (edges taken as undirected)."""
+        """Connected-component label per node (edges taken as undirected); cached."""
+        key = "_components_centre" if centre_only else "_components_all"
+        cached = self.__dict__.get(key)
+        if cached is None:
+            cached = self.__dict__[key] = self._components(centre_only)
+        return cached  # type: ignore[no-any-return]
+
+    def _components(self, centre_only: bool) -> NDArray[np.int32]:
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import connected_components
 
@@ -387,6 +394,8 @@ def save_graph(graph: NavGraph, target: PathLike) -> None:
         "meta": graph.meta,
     }
     arrays: dict[str, Any] = {name: getattr(graph, name) for name in _ARRAYS}
+    # stored so that loading needs no scipy (route start-up time)
+    arrays["component"] = graph.components()
     arrays["header"] = np.frombuffer(json.dumps(header, ensure_ascii=False).encode("utf-8"), dtype=np.uint8)
     with atomic_output(target) as out:
         np.savez(out, **arrays)
@@ -413,6 +422,7 @@ def load_graph(source: PathLike) -> NavGraph:
                 raise GraphFormatError(f"{path}: not an sgd graph (missing {', '.join(missing[:4])})")
             header = json.loads(bytes(npz["header"]).decode("utf-8"))
             arrays = {k: npz[k] for k in _ARRAYS}
+            component = npz["component"] if "component" in files else None
     except (OSError, ValueError, EOFError) as exc:
         if isinstance(exc, GraphFormatError):
             raise
@@ -439,6 +449,8 @@ def load_graph(source: PathLike) -> NavGraph:
     n, e = graph.n_nodes, graph.n_edges
     if graph.indptr.shape[0] != n + 1 or int(graph.indptr[-1]) != e:
         raise GraphFormatError(f"{path}: inconsistent graph arrays")
+    if component is not None and component.shape[0] == n:
+        graph.__dict__["_components_all"] = np.ascontiguousarray(component, dtype=np.int32)
     return graph
 
 

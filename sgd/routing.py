@@ -5,7 +5,7 @@ start=…)`` accepts an address (``"Berliner Tor 21"``), ``"lat,lon"`` or a node
 either end, and returns a :class:`~sgd.route.Route`.
 
 - **Snapping (P-2).** The distance from a given position to the map is the distance to
-  the nearest point of any edge (a KD-tree over the nodes finds the candidates; no scan).
+  the nearest point of any edge (a grid index over the nodes finds the candidates; no scan).
   Farther than ``max_snap_m`` (default 5 m) → :class:`SnapError`, naming the distance.
   The route starts (ends) at the nearest node that can be left (entered).
 - **Search.** A* over directed edges with the costs of :mod:`sgd.costs`; the heuristic is
@@ -31,7 +31,7 @@ import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,6 +40,7 @@ from .costs import EdgeCosts, edge_costs
 from .errors import NotFoundError, ParameterError, SgdError
 from .graph import NavGraph
 from .profiles import Limits, Profile, ProfileSet, builtin_profiles
+from .spatial import GridIndex
 
 if TYPE_CHECKING:
     from .addresses import AddressBook
@@ -243,7 +244,7 @@ class Router:
         self._lock = threading.Lock()
         self._costs: dict[tuple[str, int, tuple[bool, ...]], EdgeCosts] = {}
         self._local = threading.local()
-        self._tree: Any = None
+        self._tree: GridIndex | None = None
         self._max_edge = float(self.graph.length.max()) if self.graph.n_edges else 0.0
         self._src = self.graph.source()
 
@@ -280,13 +281,11 @@ class Router:
 
     # -- snapping ------------------------------------------------------------------------
 
-    def _kdtree(self) -> Any:
+    def _index(self) -> GridIndex:
         if self._tree is None:
-            from scipy.spatial import cKDTree
-
             with self._lock:
                 if self._tree is None:
-                    self._tree = cKDTree(np.column_stack([self.graph.x, self.graph.y]))
+                    self._tree = GridIndex(self.graph.x, self.graph.y)
         return self._tree
 
     def _xy(self, lat: float, lon: float) -> tuple[float, float]:
@@ -302,11 +301,13 @@ class Router:
         """(metres to the nearest point of any edge, the nearest node index)."""
         g = self.graph
         px, py = self._xy(lat, lon)
-        tree = self._kdtree()
-        d_node, nearest = tree.query([px, py])
+        index = self._index()
+        d_near, near = index.nearest(px, py)
+        d_node, nearest = float(d_near[0]), int(near[0])
+        # any edge closer than the nearest node has an end within half its length of the point
         radius = d_node + self._max_edge / 2.0 + 1e-6
-        candidates = np.asarray(tree.query_ball_point([px, py], radius), dtype=np.int64)
-        best = float(d_node)
+        candidates = index.within(px, py, radius)
+        best = d_node
         if candidates.size:
             starts = g.indptr[candidates]
             ends = g.indptr[candidates + 1]
@@ -372,20 +373,17 @@ class Router:
             raise NoRouteError(f"{role} {p.describe()}: no usable node near it (all blocked)", reason="blocked")
         # Other usable nodes within the snap distance are kept as fall-backs (nearest first): the
         # nearest node may lie on a small separate piece of the network (a path around a pitch).
-        tree = self._kdtree()
-        around = [int(i) for i in tree.query_ball_point([px, py], max_snap_m) if eligible[i] and i != nearest]
-        around.sort(key=lambda i: (self.graph.x[i] - px) ** 2 + (self.graph.y[i] - py) ** 2)
+        around = [int(i) for i in self._index().within(px, py, max_snap_m) if eligible[i] and i != nearest]
         return Snap(p, (nearest, *around), distance, p.describe())
 
     def _nearest_eligible(self, px: float, py: float, eligible: NDArray[np.bool_]) -> int | None:
-        tree = self._kdtree()
+        index = self._index()
         n = self.graph.n_nodes
         k = 8
         while True:
             k = min(k, n)
-            _dist, idx = tree.query([px, py], k=k)
-            idx = np.atleast_1d(idx)
-            ok = [int(i) for i in idx if i < n and eligible[i]]
+            _dist, idx = index.nearest(px, py, k=k)
+            ok = [int(i) for i in idx if eligible[i]]
             if ok:
                 return ok[0]
             if k >= n:
@@ -518,10 +516,7 @@ class Router:
         return Route.from_path(self.graph, costs, chosen, path, total, start_snap, dest_snap, at=when)
 
     def _labels(self) -> NDArray[np.int32]:
-        labels = self.__dict__.get("_components")
-        if labels is None:
-            labels = self.__dict__["_components"] = self.graph.components()
-        return labels  # type: ignore[no-any-return]
+        return self.graph.components()
 
     def _pick_ends(self, start: Snap, dest: Snap) -> tuple[int, list[int]]:
         """The start node and destination nodes to search between.

@@ -20,4 +20,3 @@ def test_every_subpackage_is_installed() -> None:
         importlib.import_module(name)
     for name in ("sgd_cli.main", "sgd.builtin_profiles", "sgd.data"):
         importlib.import_module(name)
-
