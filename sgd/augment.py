@@ -33,15 +33,14 @@ from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cache
-from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
 from .addresses import AddressOptions, AddressResolution, addresses_from_osm
-from .errors import InputError, NotFoundError, ParameterError
-from .fileio import PathLike
+from .errors import InputError, ParameterError
+from .fileio import PathLike, load_yaml, read_yaml_file
 from .model import Node, OsmData, OsmHeader, Relation, Way
-from .overlay import Closure, Overlay, format_utc, yaml_error_text
+from .overlay import Closure, Overlay, format_utc
 from .tagmatch import TagCondition, any_condition_holds, conditions_from_yaml, osm_string
 from .tags import (
     ALLOWED_BARRIER,
@@ -309,25 +308,9 @@ def rules_from_yaml(obj: Any, *, source: str = "<rules>") -> AugmentRules:
     )
 
 
-def _load_yaml_text(text: str, source: str) -> Any:
-    import yaml
-
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise RulesError(f"{source}: not valid YAML: {yaml_error_text(exc)}") from None
-
-
 def read_rules(path: PathLike) -> AugmentRules:
     """Read a rules YAML file (a full replacement of the default; see ``sgd/data/augment_rules.yaml``)."""
-    file = Path(path)
-    if not file.is_file():
-        raise NotFoundError(f"{file}: no such file")
-    try:
-        text = file.read_bytes().decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise RulesError(f"{file}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    return rules_from_yaml(_load_yaml_text(text, str(file)), source=str(file))
+    return rules_from_yaml(read_yaml_file(path, error=RulesError), source=str(path))
 
 
 @cache
@@ -336,7 +319,7 @@ def default_rules() -> AugmentRules:
     from importlib.resources import files
 
     text = files("sgd.data").joinpath("augment_rules.yaml").read_text(encoding="utf-8")
-    return rules_from_yaml(_load_yaml_text(text, "augment_rules.yaml"), source="augment_rules.yaml")
+    return rules_from_yaml(load_yaml(text, source="augment_rules.yaml", error=RulesError), source="augment_rules.yaml")
 
 
 # -- summary ------------------------------------------------------------------------------------

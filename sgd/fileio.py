@@ -169,3 +169,46 @@ def atomic_output(target: PathLike | None) -> Iterator[BinaryIO]:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
         raise
+
+
+def yaml_error_text(exc: Exception) -> str:
+    """A YAML parser error in one line: ``line 2, column 5: expected ',' or ']'``."""
+    mark = getattr(exc, "problem_mark", None)
+    problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    if mark is not None:
+        return f"line {mark.line + 1}, column {mark.column + 1}: {problem}"
+    return " ".join(str(exc).split())
+
+
+def read_text_file(path: PathLike, *, error: type[InputError] = InputError) -> str:
+    """A UTF-8 text file's content (a BOM is dropped).
+
+    Raises
+    ------
+    NotFoundError
+        No such file.
+    error
+        The bytes are not UTF-8 (the message names the file, the reason and the byte).
+    """
+    file = Path(path)
+    if not file.is_file():
+        raise NotFoundError(f"{file}: no such file")
+    try:
+        return file.read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise error(f"{file}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+
+
+def load_yaml(text: str, *, source: str, error: type[InputError] = InputError) -> object:
+    """Parse YAML safely (plain data only: ``safe_load``), with a one-line error naming the source."""
+    import yaml
+
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise error(f"{source}: not valid YAML: {yaml_error_text(exc)}") from None
+
+
+def read_yaml_file(path: PathLike, *, error: type[InputError] = InputError) -> object:
+    """:func:`read_text_file` then :func:`load_yaml`."""
+    return load_yaml(read_text_file(path, error=error), source=str(path), error=error)

@@ -29,11 +29,10 @@ import datetime as dt
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Literal
 
-from .errors import InputError, NotFoundError
-from .fileio import PathLike
+from .errors import InputError
+from .fileio import PathLike, read_yaml_file
 from .tagmatch import osm_string
 
 __all__ = [
@@ -46,7 +45,6 @@ __all__ = [
     "overlay_from_yaml",
     "parse_time",
     "read_overlay",
-    "yaml_error_text",
 ]
 
 ClosureState = Literal["active", "future", "expired"]
@@ -55,15 +53,6 @@ _TARGETS = ("way", "node", "polygon")
 
 class OverlayError(InputError):
     """An overlay file cannot be used; the message names the file and the entry."""
-
-
-def yaml_error_text(exc: Exception) -> str:
-    """A YAML parser error in one line: ``line 2, column 5: expected ',' or ']'``."""
-    mark = getattr(exc, "problem_mark", None)
-    problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-    if mark is not None:
-        return f"line {mark.line + 1}, column {mark.column + 1}: {problem}"
-    return " ".join(str(exc).split())
 
 
 def format_utc(moment: dt.datetime) -> str:
@@ -285,17 +274,5 @@ def overlay_from_yaml(obj: Any, *, source: str = "<overlay>") -> Overlay:
 
 def read_overlay(path: PathLike) -> Overlay:
     """Read an overlay YAML file (safely: plain YAML, no Python objects)."""
-    import yaml
-
-    file = Path(path)
-    if not file.is_file():
-        raise NotFoundError(f"{file}: no such file")
-    try:
-        text = file.read_bytes().decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise OverlayError(f"{file}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    try:
-        obj = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise OverlayError(f"{file}: not valid YAML: {yaml_error_text(exc)}") from None
-    return overlay_from_yaml(obj, source=str(file))
+    obj = read_yaml_file(path, error=OverlayError)
+    return overlay_from_yaml(obj, source=str(path))

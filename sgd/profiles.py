@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from .errors import InputError, NotFoundError, OsmParseError, SgdError
+from .fileio import read_yaml_file
 from .tags import ALLOWED_HIGHWAY, ALLOWED_SURFACE
 
 __all__ = [
@@ -288,19 +289,6 @@ def _check_direction_term(rk: RightKeeping, where: str) -> None:
 # -- loading ----------------------------------------------------------------------------------
 
 
-def _read_yaml(path: Path) -> Any:
-    import yaml
-
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise ProfileError(f"{path}: a profile must be UTF-8 text") from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ProfileError(f"{path}: not valid YAML: {exc}".replace("\n", " ")) from None
-
-
 def _users_from_xml(path: Path) -> list[dict[str, Any]]:
     """The thesis's (and prototype's) ``<users>`` file as profile mappings."""
     from lxml import etree
@@ -379,7 +367,7 @@ def _raw_profiles(path: Path) -> list[tuple[dict[str, Any], str, bool]]:
         raise NotFoundError(f"{path}: no such file or directory")
     if path.suffix.lower() == ".xml":
         return [(user, f"{path} (user {user['name']})", False) for user in _users_from_xml(path)]
-    raw = _read_yaml(path)
+    raw = read_yaml_file(path, error=ProfileError)
     items = raw if isinstance(raw, list) else [raw]
     out = []
     for item in items:

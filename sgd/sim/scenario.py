@@ -36,7 +36,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from ..errors import InputError, NotFoundError, ParameterError
+from ..errors import ParameterError
+from ..fileio import read_yaml_file
 
 __all__ = [
     "AutopilotConfig",
@@ -515,19 +516,10 @@ def load_scenario(path: str | Path) -> Scenario:
     ScenarioError
         The scenario is malformed; the message names the file and the key.
     """
-    import yaml
-
     path = Path(path)
-    if not path.is_file():
-        raise NotFoundError(f"{path}: no such scenario file")
+    data = read_yaml_file(path)
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: a scenario must be UTF-8 text") from None
-    except yaml.YAMLError as exc:
-        raise InputError(f"{path}: not valid YAML: {exc}") from None
-    try:
-        scenario = scenario_from_dict(data)
+        scenario = scenario_from_dict(data)  # type: ignore[arg-type]  # it checks the type itself
     except ScenarioError as exc:
         raise ScenarioError(f"{path}: {exc}") from None
     if scenario.area is not None and not Path(scenario.area).is_absolute():
