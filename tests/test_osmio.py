@@ -241,3 +241,18 @@ def test_way_round_trip_of_empty_way(tmp_path: Path) -> None:
     out = tmp_path / "e.osm"
     write_osm(data, out)
     assert read_osm(out).ways[1] == Way(1, [], {}, {})
+
+
+def test_other_osm_tools_read_our_xml(park: OsmData, tmp_path: Path) -> None:
+    """libosmium (via pyosmium), a strict C++ OSM XML reader, reads what sgd writes."""
+    import osmium
+
+    out = tmp_path / "rt.osm"
+    write_osm(park, out)
+    counts = {"node": 0, "way": 0, "relation": 0}
+    tags = 0
+    for obj in osmium.FileProcessor(str(out)):
+        counts[{"n": "node", "w": "way", "r": "relation"}[obj.type_str()]] += 1
+        tags += len(obj.tags)
+    assert counts == {"node": 2563, "way": 408, "relation": 46}
+    assert tags == sum(len(e.tags) for e in park.elements())
