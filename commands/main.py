@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from . import augment, fetch, mesh, route, serve
+from . import augment, fetch, log, mesh, route, serve, validate
 from .common import configure_logging
 
 app = typer.Typer(
@@ -22,10 +22,12 @@ app = typer.Typer(
 
 # Only subcommands that work are registered (``sgd --help`` lists exactly these).
 app.command("fetch", no_args_is_help=False)(fetch.fetch)
+app.command("validate")(validate.validate)
 app.command("augment")(augment.augment)
 app.command("mesh", no_args_is_help=True)(mesh.mesh)
 app.command("route", no_args_is_help=True)(route.route)
 app.command("serve")(serve.serve)
+app.add_typer(log.app, name="log")
 
 
 def _version(value: bool) -> None:
