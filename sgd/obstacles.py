@@ -17,7 +17,7 @@ of its path. :class:`ObstacleMapper` turns the two points into a **block** on on
 
 Obstacles have a class with a default lifetime — ``short`` (a puddle: 30 min), ``medium`` (a
 parked car: 6 h, the default) and ``long`` (a construction site: 7 days) — that a report may
-override (``lifetime_s``, up to a year). They expire by themselves; they can also be cleared.
+override (``lifetime_s``, 1 s to a year). They expire by themselves; they can also be cleared.
 
 :class:`ObstacleStore` keeps them in SQLite: WAL journal, ``synchronous=FULL`` (every commit
 is on disk before :meth:`ObstacleStore.add` returns, so an acknowledged report survives a
@@ -54,6 +54,7 @@ from .routing import Router, SnapError
 __all__ = [
     "DEFAULT_OBSTACLE_CLASS",
     "MAX_LIFETIME_S",
+    "MIN_LIFETIME_S",
     "OBSTACLE_CLASSES",
     "Obstacle",
     "ObstacleMapper",
@@ -74,7 +75,8 @@ OBSTACLE_CLASSES: Mapping[str, float] = {
     "long": 7 * 86400.0,  # a construction site: days
 }
 DEFAULT_OBSTACLE_CLASS = "medium"
-#: The longest lifetime a report may ask for.
+#: The shortest and longest lifetime a report may ask for.
+MIN_LIFETIME_S = 1.0
 MAX_LIFETIME_S = 365 * 86400.0
 SCHEMA_VERSION = 1
 _NOTE_MAX = 500
@@ -331,8 +333,10 @@ def lifetime_for(kind: str, lifetime_s: float | None) -> float:
     if isinstance(lifetime_s, bool) or not isinstance(lifetime_s, (int, float)):
         raise ParameterError(f"lifetime_s: expected a number of seconds, got {_short(lifetime_s)}")
     value = float(lifetime_s)
-    if not (math.isfinite(value) and 0 < value <= MAX_LIFETIME_S):
-        raise ParameterError(f"lifetime_s: must be > 0 and at most {MAX_LIFETIME_S:g} s (a year), got {value:g}")
+    if not (math.isfinite(value) and MIN_LIFETIME_S <= value <= MAX_LIFETIME_S):
+        raise ParameterError(
+            f"lifetime_s: must be {MIN_LIFETIME_S:g} s to {MAX_LIFETIME_S:g} s (a year), got {value:g}"
+        )
     return value
 
 

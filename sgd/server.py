@@ -364,9 +364,13 @@ def _when(request: dict[str, Any], now: float) -> float:
             parsed = None
         if parsed is None:
             raise BadRequestError(f"at: {value[:64]!r} is not an ISO 8601 time (e.g. 2026-12-13T08:00:00Z)")
+        if not 0 <= parsed < 253402300800:
+            raise BadRequestError(f"at: {value[:64]!r} is before 1970")
         return parsed
     number = _number(request, "at")
     assert number is not None
+    if not 0 <= number < 253402300800:  # 1970 … 9999: what a timestamp in an answer can show
+        raise BadRequestError(f"at: {number:g} is not a time between 1970 and 9999 (POSIX seconds)")
     return number
 
 
@@ -440,6 +444,7 @@ class MapServer:
         self._requests = 0
         self._started = 0.0
         self._reload_lock: asyncio.Lock | None = None
+        self._change_lock: asyncio.Lock | None = None  # one obstacle change (store + memory) at a time
         self._watch_task: asyncio.Task[None] | None = None
         self._last_reload_error: str | None = None
         self._map_stamp: tuple[int, int] | None = None
@@ -480,6 +485,7 @@ class MapServer:
         """
         self._loop = asyncio.get_running_loop()
         self._reload_lock = asyncio.Lock()
+        self._change_lock = asyncio.Lock()
         cfg = self.config
         self._db_pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="sgd-obstacles")
         self._pool = concurrent.futures.ThreadPoolExecutor(max_workers=cfg.workers, thread_name_prefix="sgd-route")
@@ -946,22 +952,27 @@ class MapServer:
         if len(self._active) >= self.config.max_obstacles:
             raise ServerBusyError(f"{len(self._active)} obstacles are active, the most this server keeps")
         placement = await self._compute_placement(state, position, next_point)
-        assert self._store is not None
-        try:
-            obstacle: Obstacle = await self._db(
-                self._store.add, position, next_point, kind=kind, lifetime_s=lifetime, reporter=reporter, note=note
-            )
-        except ParameterError as exc:
-            raise BadRequestError(str(exc)) from None
-        # committed; now make it visible before the robot hears so
-        self._active[obstacle.id] = obstacle
-        self._update_next_expiry()
-        current = self._current(float(self.clock()))
-        if current is state:
-            current.add(obstacle.id, placement)
-        else:  # the map was swapped while the report was written
-            current.place(obstacle)
-            current.rebuild_masks()
+        assert self._store is not None and self._change_lock is not None
+        # the store and the masks change together, one change at a time, so memory never keeps an
+        # obstacle the store calls cleared (whatever order the database thread finishes in)
+        async with self._change_lock:
+            try:
+                obstacle: Obstacle = await self._db(
+                    self._store.add, position, next_point, kind=kind, lifetime_s=lifetime, reporter=reporter, note=note
+                )
+            except ParameterError as exc:
+                raise BadRequestError(str(exc)) from None
+            # committed; now make it visible before the robot hears so
+            self._active[obstacle.id] = obstacle
+            current = self._state
+            assert current is not None
+            if current is state:
+                current.add(obstacle.id, placement)
+            else:  # the map was swapped while the report was written
+                current.place(obstacle)
+                current.rebuild_masks()
+            self._update_next_expiry()
+            current = self._current(float(self.clock()))  # a lifetime already over ends here
         return {"obstacle": self._obstacle_json(obstacle, current, now=float(self.clock()))}
 
     async def _compute_placement(
@@ -992,15 +1003,11 @@ class MapServer:
         return {"obstacles": [self._obstacle_json(o, state, now=now) for o in self._active.values()]}
 
     async def _clear(self, request: dict[str, Any]) -> dict[str, Any]:
-        now = float(self.clock())
-        self._current(now)
         everything = request.get("all")
         if everything is not None and not isinstance(everything, bool):
             raise BadRequestError("all: expected true or false")
-        ids: list[int] | None
-        if everything:
-            ids = None
-        else:
+        wanted: list[int] | None = None
+        if not everything:
             raw = request.get("ids", request.get("obstacle"))
             if raw is None:
                 raise BadRequestError('clear: give "obstacle": ID, "ids": [ID, …] or "all": true')
@@ -1009,21 +1016,24 @@ class MapServer:
                 isinstance(i, int) and not isinstance(i, bool) for i in items
             ):
                 raise BadRequestError("ids: expected obstacle ids (integers)")
-            ids = sorted(set(items))
-            unknown = [i for i in ids if i not in self._active]
-            if unknown:
-                raise UnknownObstacleError(
-                    f"no active obstacle with id {', '.join(map(str, unknown))}; nothing cleared"
-                )
-        assert self._store is not None
-        cleared: list[int] = await self._db(self._store.clear, ids)
-        state = self._current(float(self.clock()))
-        for obstacle_id in cleared:
-            self._active.pop(obstacle_id, None)
-            state.placements.pop(obstacle_id, None)
-            state.unplaced.pop(obstacle_id, None)
-        state.rebuild_masks()
-        self._update_next_expiry()
+            wanted = sorted(set(items))
+        assert self._store is not None and self._change_lock is not None
+        async with self._change_lock:
+            self._current(float(self.clock()))
+            if wanted is not None:
+                unknown = [i for i in wanted if i not in self._active]
+                if unknown:
+                    raise UnknownObstacleError(
+                        f"no active obstacle with id {', '.join(map(str, unknown))}; nothing cleared"
+                    )
+            cleared: list[int] = await self._db(self._store.clear, wanted)
+            state = self._current(float(self.clock()))
+            for obstacle_id in cleared:
+                self._active.pop(obstacle_id, None)
+                state.placements.pop(obstacle_id, None)
+                state.unplaced.pop(obstacle_id, None)
+            state.rebuild_masks()
+            self._update_next_expiry()
         return {"cleared": cleared}
 
     def _info(self) -> dict[str, Any]:

@@ -118,7 +118,7 @@ def test_lifetimes() -> None:
     assert lifetime_for("short", None) == OBSTACLE_CLASSES["short"] == 1800
     assert OBSTACLE_CLASSES["short"] < OBSTACLE_CLASSES["medium"] < OBSTACLE_CLASSES["long"]
     assert lifetime_for("long", 60) == 60
-    for bad in (0, -1, float("inf"), 366 * 86400, "60", True):
+    for bad in (0, 0.5, 5e-324, -1, float("inf"), 366 * 86400, "60", True):
         with pytest.raises(ParameterError, match="lifetime_s"):
             lifetime_for("short", bad)  # type: ignore[arg-type]
     with pytest.raises(ParameterError, match="class: 'forever'"):

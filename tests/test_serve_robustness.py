@@ -28,10 +28,11 @@ BATCH = 100
 _VALUES = [
     None, True, False, 0, -1, 7, 2**63, -(2**63), 1e308, -1e308, 5e-324, 0.5, "", "x", "Berliner Tor 21",
     "ß" * 40, [], [1], [53.55, 10.02], [53.55, 10.02, 3.0], ["53.55", "10.02"], [[53.55, 10.02]], {}, {"lat": 53.55},
-    [1e308, 1e308], [-91, 0], [0, 181], [53.5537574, 10.0240248],
+    [1e308, 1e308], [-91, 0], [0, 181], [53.5537574, 10.0240248], [0.0, 0.0], 1e300, -1e300, 1800000000,
+    "2026-12-13T10:00:00Z", "de", "medium", "long", "0001-01-01", "9999-12-31T23:59:59Z", "sand_kein_problem",
 ]  # fmt: skip
 _KEYS = ["mode", "start", "dest", "address", "username", "id", "class", "lifetime_s", "ids", "all", "token",
-         "lang", "at", "max_snap_m", "obstacle", "position", "next", "note", "robot", "start ", " dest"]  # fmt: skip
+         "lang", "at", "max_snap_m", "obstacle", "position", "next", "note", "robot", "start ", " dest", "profile"]  # fmt: skip
 
 
 def _wrong_types(rng: random.Random) -> bytes:
@@ -43,9 +44,20 @@ def _wrong_types(rng: random.Random) -> bytes:
     return json.dumps(obj, ensure_ascii=rng.random() < 0.5).encode()
 
 
+def _mutant(rng: random.Random) -> bytes:
+    """The thesis's request (or a report) with one field changed or added: reaches deep code."""
+    obj = json.loads(THESIS_REQUEST)
+    if rng.random() < 0.3:
+        obj = {"mode": 1, "start": [53.5537574, 10.0240248], "dest": [53.5537600, 10.0240100]}
+    obj[rng.choice(_KEYS)] = rng.choice(_VALUES)
+    return json.dumps(obj).encode()
+
+
 def _message(rng: random.Random) -> bytes:
     kind = rng.random()
-    if kind < 0.35:
+    if kind < 0.10:
+        msg = _mutant(rng)
+    elif kind < 0.35:
         msg = _wrong_types(rng)
     elif kind < 0.50:  # bad JSON: printable noise, truncated objects
         text = json.dumps({"mode": 0, "start": [53.55, 10.02], "address": "Berliner Tor 21"})
@@ -130,11 +142,13 @@ def test_ten_thousand_bad_messages(tmp_path: Path) -> None:
         assert not failures, failures[:3]
         assert len(codes) == n_lines + n_big  # every message answered, none twice
         assert {"bad_json", "bad_request", "unknown_mode", "too_long"} <= set(codes)
-        assert codes.count("ok") < len(codes) // 50  # nearly all are errors, as meant
+        assert codes.count("ok") < len(codes) // 10  # nearly all are errors, as meant
+        assert "internal" not in codes  # bad input is answered as such, never reaches a bug
         assert server.proc.poll() is None  # still up
 
         # and it still answers correctly
         with LineClient(server.port) as after:
+            assert after.ask(b'{"mode": 3, "all": true}')["ok"]  # the mutants' valid reports
             again = after.ask(THESIS_REQUEST)
             assert again["ok"] and again["route"] == good["route"] | {"at": again["route"]["at"]}
             health = after.ask(b'{"mode": 5}')

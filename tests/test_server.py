@@ -486,3 +486,57 @@ def test_shutdown_closes_idle_connections_at_once(make_server: MakeServer) -> No
         server.stop()  # a robot that keeps its connection open does not hold the shutdown up
         assert time.monotonic() - t0 < 2.0
         assert robot.closed_by_server()
+
+
+def test_reports_and_clears_at_once_leave_no_stale_block(make_server: MakeServer) -> None:
+    """Robots reporting while an operator clears: afterwards store, list and routes agree."""
+    server = make_server()
+    with MapClient("127.0.0.1", server.port) as probe:
+        before = probe.route(start=THESIS_START, address="Berliner Tor 21")
+    points = _obstacle_on(before, 0.3), _obstacle_on(before, 0.6)
+    failures: list[BaseException] = []
+
+    def robot(k: int) -> None:
+        try:
+            with LineClient(server.port) as c:
+                for i in range(30):
+                    if (i + k) % 3 == 0:
+                        assert c.ask({"mode": 3, "all": True})["ok"]
+                    else:
+                        position, next_point = points[(i + k) % 2]
+                        assert c.ask({"mode": 1, "start": list(position), "dest": list(next_point)})["ok"]
+        except BaseException as exc:  # pragma: no cover - reported below
+            failures.append(exc)
+
+    threads = [threading.Thread(target=robot, args=(k,)) for k in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert not failures
+    with MapClient("127.0.0.1", server.port) as probe:
+        listed = {o["id"] for o in probe.obstacles()}
+        blocked = probe.route(start=THESIS_START, address="Berliner Tor 21")["waypoints"] != before["waypoints"]
+        assert blocked == bool(listed)
+        probe.clear(all=True)
+        assert probe.obstacles() == []
+        assert probe.route(start=THESIS_START, address="Berliner Tor 21")["waypoints"] == before["waypoints"]
+
+
+class TickingClock(Clock):
+    """A clock that moves on by itself at every reading (time passing while a report is written)."""
+
+    def __call__(self) -> float:
+        self.now += 1.5
+        return self.now
+
+
+def test_an_obstacle_whose_lifetime_ends_while_it_is_written(tmp_path: Path) -> None:
+    server = MapServer(None, obstacles=tmp_path / "o.db", config=ServerConfig(port=0), clock=TickingClock())
+    with ServerThread(server) as thread, MapClient("127.0.0.1", thread.port) as robot:
+        before = robot.route(start=THESIS_START, address="Berliner Tor 21")
+        obstacle = robot.report_obstacle(*_obstacle_on(before), lifetime_s=1)
+        assert obstacle["lifetime_s"] == 1
+        # gone by the time anyone asks: neither listed nor blocking
+        assert robot.obstacles() == []
+        assert robot.route(start=THESIS_START, address="Berliner Tor 21")["waypoints"] == before["waypoints"]

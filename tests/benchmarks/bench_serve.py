@@ -1,18 +1,26 @@
 """Load on the map server: many robots asking for routes at once over loopback.
 
-Run on demand: ``python tests/benchmarks/bench_serve.py [--clients 50] [--requests 10000]``.
+Run on demand: ``python tests/benchmarks/bench_serve.py [--clients 50] [--requests 10000] [--rate 300]``.
 
-Starts the real ``sgd serve`` (the embedded Lohmühlenpark map) as a child process, then
+Starts the real ``sgd serve`` (the embedded Lohmühlenpark map) as a child process; then
 ``--clients`` concurrent connections (asyncio, in this process) send ``--requests`` route
-requests in all, each client its next request as soon as the answer to the last one is in
-(closed loop: the server runs flat out). The requests are seeded random pairs of map points
-(jittered by up to 1 m, as GPS positions are) that have a route, plus the thesis's request
-to "Berliner Tor 21" every 20th. Every answer is checked (``ok``, a route with waypoints).
-Reported: errors, throughput, latency percentiles, the server's RSS before and after.
+requests in all, twice:
+
+1. closed loop — each client sends its next request as soon as the answer to the last one is
+   in, so the server runs flat out: the throughput it can give (with 50 clients always waiting,
+   the latency is then queueing: mean ≈ clients / throughput);
+2. paced — the clients together offer ``--rate`` requests/s (each on a fixed schedule with a
+   random phase); latency counts from the scheduled moment, so a server falling behind cannot
+   hide it by making the clients send later.
+
+The requests are seeded random pairs of map points (jittered by up to 1 m, as GPS positions
+are) that have a route, plus the thesis's request to "Berliner Tor 21" every 20th. Every
+answer is checked (``ok``, the request's ``id``, a route with waypoints). Reported: errors,
+throughput, latency percentiles, the server's RSS before and after.
 
 Side by side, in the same run, what a user would otherwise do: the same routes computed
 in-process with the library on one thread (``Router.route`` + ``to_json`` + ``json.dumps``,
-no network: the ceiling of one core) and one ``sgd route`` process per request (the CLI).
+no network: what one core gives) and one ``sgd route`` process per request (the CLI).
 """
 
 from __future__ import annotations
