@@ -110,7 +110,7 @@ class Route:
         if e.size == 0:
             return 1.0
         kind = g.edge_kind[e]
-        lanes_here = self._ways_with_lanes(e)
+        lanes_here = self._ways_with_lanes(e, np.asarray(self.path[:-1], dtype=np.int64))
         counted = (kind == EDGE_LANE) | ((kind == EDGE_CENTRE) & lanes_here)
         total = float(g.length[e][counted].sum())
         if total <= 0:
@@ -118,15 +118,14 @@ class Route:
         right = float(g.length[e][(kind == EDGE_LANE) & (g.side[e] < 0)].sum())
         return right / total
 
-    def _ways_with_lanes(self, e: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
-        """Centre edges whose endpoints both have lane nodes (their way is wide enough)."""
+    def _ways_with_lanes(self, e: np.ndarray[Any, Any], src: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
+        """Centre edges whose endpoints both have lane nodes (their way is wide enough); src = their sources."""
         g = self.graph
         has_lanes = g.__dict__.get("_has_lanes")  # per graph, not per route: a server makes many routes
         if has_lanes is None:
             has_lanes = np.zeros(g.n_nodes, dtype=bool)
             has_lanes[g.anchor[g.kind == NODE_LANE]] = True
             g.__dict__["_has_lanes"] = has_lanes
-        src = np.searchsorted(g.indptr, e, side="right") - 1
         return has_lanes[src] & has_lanes[g.target[e]]  # type: ignore[no-any-return]
 
     def lane_changes(self) -> list[LaneChange]:

@@ -441,6 +441,7 @@ class MapServer:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._connections: dict[asyncio.Task[None], _Connection] = {}
         self._pending = 0
+        self._pending_lock = threading.Lock()
         self._requests = 0
         self._started = 0.0
         self._reload_lock: asyncio.Lock | None = None
@@ -678,25 +679,29 @@ class MapServer:
     async def _compute(self, fn: Callable[[], bytes]) -> bytes:
         """Run a search in the pool, with the queue limit and the request timeout."""
         assert self._loop is not None and self._pool is not None
-        loop = self._loop
-        if self._pending >= self.config.pending_limit:
-            raise ServerBusyError(f"{self._pending} requests are queued; try again in a moment")
-        self._pending += 1
+        with self._pending_lock:
+            if self._pending >= self.config.pending_limit:
+                raise ServerBusyError(f"{self._pending} requests are queued; try again in a moment")
+            self._pending += 1
 
-        def finished(_: concurrent.futures.Future[bytes]) -> None:
-            loop.call_soon_threadsafe(self._finished)
+        def job() -> bytes:
+            # counts itself out in its own thread: one wake-up of the loop per request, not two
+            try:
+                return fn()
+            finally:
+                with self._pending_lock:
+                    self._pending -= 1
 
-        future = self._pool.submit(fn)
-        future.add_done_callback(finished)
+        future = self._pool.submit(job)
         try:
             return await asyncio.wait_for(asyncio.wrap_future(future), self.config.request_timeout_s)
         except TimeoutError:
+            if future.cancel():  # it never started, so it will not count itself out
+                with self._pending_lock:
+                    self._pending -= 1
             raise ServerTimeoutError(
                 f"the request took longer than {self.config.request_timeout_s:g} s", code="timeout"
             ) from None
-
-    def _finished(self) -> None:
-        self._pending -= 1
 
     def _update_next_expiry(self) -> None:
         self._next_expiry = min((o.expires for o in self._active.values()), default=math.inf)

@@ -15,7 +15,8 @@ requests in all, twice:
 
 The requests are seeded random pairs of map points (jittered by up to 1 m, as GPS positions
 are) that have a route, plus the thesis's request to "Berliner Tor 21" every 20th. Every
-answer is checked (``ok``, the request's ``id``, a route with waypoints). Reported: errors,
+answer is decoded (orjson, to keep the clients light) and checked (``ok``, the request's ``id``,
+a route with waypoints). Reported: errors,
 throughput, latency percentiles, the server's RSS before and after.
 
 Side by side, in the same run, what a user would otherwise do: the same routes computed
@@ -38,6 +39,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import orjson
 
 from sgd.graph import NODE_LANE
 from sgd.maps import load_map
@@ -148,7 +150,7 @@ async def run_clients(
             writer.write(json.dumps({**request, "id": index}).encode() + b"\n")
             answer = await reader.readline()
             latencies.append(loop.time() - t0)
-            doc = json.loads(answer)
+            doc = orjson.loads(answer)
             if not (doc.get("ok") and doc.get("id") == index and doc["route"]["waypoints"]):
                 errors += 1
                 if errors <= 5:
