@@ -540,3 +540,22 @@ def test_an_obstacle_whose_lifetime_ends_while_it_is_written(tmp_path: Path) -> 
         # gone by the time anyone asks: neither listed nor blocking
         assert robot.obstacles() == []
         assert robot.route(start=THESIS_START, address="Berliner Tor 21")["waypoints"] == before["waypoints"]
+
+
+def test_a_client_that_never_reads_is_cut_off(make_server: MakeServer) -> None:
+    """Half-open: it pipelines requests and reads nothing; the server stops writing to it."""
+    server = make_server(write_timeout_s=0.5)
+    deaf = socket.create_connection(("127.0.0.1", server.port), timeout=20)
+    deaf.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    try:
+        deaf.sendall((THESIS_REQUEST + b"\n") * 300)  # ~7 MB of answers it will not read
+        with MapClient("127.0.0.1", server.port) as other:
+            t0 = time.monotonic()
+            assert other.route(start=THESIS_START, address="Berliner Tor 21")["to"]["label"] == "Berliner Tor 21"
+            assert time.monotonic() - t0 < 1.0
+            deadline = time.monotonic() + 10
+            while other.health()["connections"] > 1 and time.monotonic() < deadline:
+                time.sleep(0.1)
+            assert other.health()["connections"] == 1  # the deaf one is gone
+    finally:
+        deaf.close()
