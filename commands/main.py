@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from . import augment, fetch, log, mesh, route, validate
+from . import augment, calibrate, covariance, fetch, log, mesh, route, validate
 from .common import configure_logging
 
 app = typer.Typer(
@@ -27,6 +27,8 @@ app.command("augment")(augment.augment)
 app.command("mesh", no_args_is_help=True)(mesh.mesh)
 app.command("route", no_args_is_help=True)(route.route)
 app.add_typer(log.app, name="log")
+app.command("calibrate-odom", no_args_is_help=True)(calibrate.calibrate_odom)
+app.command("fit-covariance", no_args_is_help=True)(covariance.fit_covariance)
 
 
 def _version(value: bool) -> None:
