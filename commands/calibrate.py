@@ -49,14 +49,18 @@ def render_calibration(result: Any) -> str:
 
 
 def calibrate_odom(
-    logs: Annotated[list[Path], typer.Argument(help="Logs (.mcap), one drive each.", metavar="LOG…", show_default=False)],
+    logs: Annotated[
+        list[Path], typer.Argument(help="Logs (.mcap), one drive each.", metavar="LOG…", show_default=False)
+    ],
     truth: Annotated[
         Path | None,
         typer.Option("--truth", help="End-points file (YAML): known start and end of each drive.", metavar="FILE"),
     ] = None,
     truth_stream: Annotated[
         str | None,
-        typer.Option("--truth-stream", help="Reference stream of the logs (/sim/truth, an RTK /gps/fix).", metavar="NAME"),
+        typer.Option(
+            "--truth-stream", help="Reference stream of the logs (/sim/truth, an RTK /gps/fix).", metavar="NAME"
+        ),
     ] = None,
     truth_track: Annotated[
         Path | None, typer.Option("--truth-track", help="Reference track with times (GPX).", metavar="FILE.gpx")
@@ -78,9 +82,13 @@ def calibrate_odom(
     ] = "auto",
     output: Annotated[
         Path | None,
-        typer.Option("--output", "-o", help="Robot file whose odometry section is written/updated.", metavar="ROBOT.yaml"),
+        typer.Option(
+            "--output", "-o", help="Robot file whose odometry section is written/updated.", metavar="ROBOT.yaml"
+        ),
     ] = None,
-    force: Annotated[bool, typer.Option("--force", help="Write the robot file even if the fit is undetermined.")] = False,
+    force: Annotated[
+        bool, typer.Option("--force", help="Write the robot file even if the fit is undetermined.")
+    ] = False,
     plot: PlotOption = None,
     format: Annotated[Literal["text", "json"], typer.Option("--format", help="Report format (stdout).")] = "text",
 ) -> None:
@@ -145,7 +153,13 @@ def calibrate_odom(
             result = calibrate_endpoints(pairs, fit=names, initial=robot.odometry, geometry=robot.geometry)
         else:
             result = calibrate_track(
-                drives, refs, fit=names, initial=robot.odometry, geometry=robot.geometry, window=window, time_offset=offset
+                drives,
+                refs,
+                fit=names,
+                initial=robot.odometry,
+                geometry=robot.geometry,
+                window=window,
+                time_offset=offset,
             )
     if format == "json":
         emit_json(result.to_dict(), "-")
@@ -158,7 +172,9 @@ def calibrate_odom(
         message(f"sgd calibrate-odom: {plot}: drawn")
     if output is not None:
         if not result.observable and not force:
-            raise CalibrationError(f"{output}: not written: the drives do not determine {', '.join(names)} (--force writes it anyway)")
+            raise CalibrationError(
+                f"{output}: not written: the drives do not determine {', '.join(names)} (--force writes it anyway)"
+            )
         odometry = result.odometry(robot.odometry, source=default_source([*logs], reference_name))
         update_robot(output, odometry=odometry)
         message(f"sgd calibrate-odom: {output}: odometry section written")

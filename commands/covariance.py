@@ -89,11 +89,14 @@ def fit_covariance(
         str, typer.Option("--stationary", help="auto, or T0-T1: seconds since each log's start.", metavar="auto|T0-T1")
     ] = "auto",
     motion_factor: Annotated[
-        float | None, typer.Option("--motion-factor", help="IMU variances × this while moving (default: the robot file's, 100).")
+        float | None,
+        typer.Option("--motion-factor", help="IMU variances × this while moving (default: the robot file's, 100)."),
     ] = None,
     output: Annotated[
         Path | None,
-        typer.Option("--output", "-o", help="Robot file whose covariance section is written/updated.", metavar="ROBOT.yaml"),
+        typer.Option(
+            "--output", "-o", help="Robot file whose covariance section is written/updated.", metavar="ROBOT.yaml"
+        ),
     ] = None,
     ros: Annotated[
         Path | None, typer.Option("--ros", help="Also write robot_localization parameters (YAML).", metavar="FILE.yaml")

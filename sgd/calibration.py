@@ -222,7 +222,9 @@ def trajectory_from_log(path: PathLike, topic: str, *, max_sigma: float = MAX_RE
                 f"{p}: {topic} ({schema or 'raw bytes'}) has no positions; give a truth or GNSS stream"
             )
     if topic not in topics:
-        raise CalibrationError(f"{p}: no reference: the log has no {topic} stream (streams: {', '.join(sorted(topics))})")
+        raise CalibrationError(
+            f"{p}: no reference: the log has no {topic} stream (streams: {', '.join(sorted(topics))})"
+        )
     if not rows:
         raise CalibrationError(
             f"{p}: no reference: none of the {dropped} fixes of {topic} has σ ≤ {max_sigma} m "
@@ -316,7 +318,7 @@ def _point(value: Any, where: str) -> tuple[float, float, float | None]:
     unknown = set(value) - {"lat", "lon", "heading"}
     if unknown:
         raise InputError(f"{where}.{sorted(unknown)[0]}: unknown key (known: lat, lon, heading)")
-    out = []
+    out: list[float | None] = []
     for key in ("lat", "lon", "heading"):
         v = value.get(key)
         if v is None and key == "heading":
@@ -535,7 +537,9 @@ def _model(theta: NDArray[np.float64], names: tuple[str, ...], base: Odometry, g
     )
 
 
-def _rotate(x: NDArray[np.float64], y: NDArray[np.float64], angle: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def _rotate(
+    x: NDArray[np.float64], y: NDArray[np.float64], angle: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     c, s = math.cos(angle), math.sin(angle)
     return c * x - s * y, s * x + c * y
 
@@ -545,7 +549,10 @@ def _lever(frame: FrameName, geometry: Geometry) -> tuple[float, float]:
 
 
 def _uncertainty(
-    jac: NDArray[np.float64], residuals: NDArray[np.float64], theta: NDArray[np.float64], clusters: NDArray[np.int64] | None
+    jac: NDArray[np.float64],
+    residuals: NDArray[np.float64],
+    theta: NDArray[np.float64],
+    clusters: NDArray[np.int64] | None,
 ) -> tuple[NDArray[np.float64], float]:
     """(covariance of θ, condition number of the column-normalised Jacobian).
 
@@ -595,7 +602,11 @@ def _observability(
     ok = True
 
     def partner(i: int) -> str:
-        j = max((k for k in range(p) if k != i), key=lambda k: abs(corr[i, k]) if math.isfinite(corr[i, k]) else 0, default=None)
+        j = max(
+            (k for k in range(p) if k != i),
+            key=lambda k: abs(corr[i, k]) if math.isfinite(corr[i, k]) else 0,
+            default=None,
+        )
         if j is None or not math.isfinite(corr[i, j]) or abs(corr[i, j]) < CORRELATION_LIMIT:
             return ""
         what = "ratio" if corr[i, j] > 0 else "mean"
@@ -613,7 +624,9 @@ def _observability(
             ok = False
             warnings.append(f"{name} is not determined by these drives (±{r * 100:.3g} % at 1 σ){partner(i)}")
         elif r > POORLY_DETERMINED:
-            warnings.append(f"{name} is poorly determined (±{r * 100:.2g} % at 1 σ){partner(i)}; record more or longer drives")
+            warnings.append(
+                f"{name} is poorly determined (±{r * 100:.2g} % at 1 σ){partner(i)}; record more or longer drives"
+            )
     if "track_width" in names and turned < MIN_TURN_DEG:
         ok = False
         warnings.append(
@@ -718,7 +731,9 @@ def calibrate_endpoints(
         x1, y1 = (float(v) for v in frame.to_xy(ends.end_lat, ends.end_lon))
         prepared.append((drive, ends, x0, y0, math.radians(90.0 - heading), x1, y1))
 
-    def ends_of(theta: NDArray[np.float64]) -> list[tuple[float, float, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]]:
+    def ends_of(
+        theta: NDArray[np.float64],
+    ) -> list[tuple[float, float, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]]:
         model = _model(theta, names, base, geo)
         out = []
         for drive, ends, x0, y0, yaw0, _, _ in prepared:
@@ -757,9 +772,7 @@ def calibrate_endpoints(
     corr, warnings, ok = _observability(names, theta, cov, condition, turned_total)
     n, p = len(fun), len(names)
     if n - p < 3:
-        warnings.append(
-            f"only {n - p} degrees of freedom: the uncertainty itself is poorly known (record more drives)"
-        )
+        warnings.append(f"only {n - p} degrees of freedom: the uncertainty itself is poorly known (record more drives)")
     return CalibrationResult(
         method="endpoints",
         parameters=names,
@@ -804,7 +817,12 @@ def _speed(t: NDArray[np.float64], x: NDArray[np.float64], y: NDArray[np.float64
 
 
 def _time_offset(
-    drive: Drive, model: OdometryModel, t: NDArray[np.float64], x: NDArray[np.float64], y: NDArray[np.float64], limit: float
+    drive: Drive,
+    model: OdometryModel,
+    t: NDArray[np.float64],
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    limit: float,
 ) -> tuple[float, float]:
     """Seconds to add to the odometry's clock to match the reference, and the speeds' correlation there."""
     w = drive.wheels
@@ -837,7 +855,9 @@ def _time_offset(
     return off, best[0]
 
 
-def _windows(t: NDArray[np.float64], x: NDArray[np.float64], y: NDArray[np.float64], length: float) -> list[NDArray[np.int64]]:
+def _windows(
+    t: NDArray[np.float64], x: NDArray[np.float64], y: NDArray[np.float64], length: float
+) -> list[NDArray[np.int64]]:
     """Consecutive reference samples in windows of ``length`` s, split at gaps, kept when they move ≥ 1 m."""
     if len(t) < 3:
         return []
@@ -855,7 +875,9 @@ def _windows(t: NDArray[np.float64], x: NDArray[np.float64], y: NDArray[np.float
     return out
 
 
-def _procrustes(dx: NDArray[np.float64], dy: NDArray[np.float64], rx: NDArray[np.float64], ry: NDArray[np.float64]) -> float:
+def _procrustes(
+    dx: NDArray[np.float64], dy: NDArray[np.float64], rx: NDArray[np.float64], ry: NDArray[np.float64]
+) -> float:
     """The rotation that best maps (dx, dy) onto (rx, ry), least squares (closed form)."""
     return math.atan2(float(np.sum(dx * ry - dy * rx)), float(np.sum(dx * rx + dy * ry)))
 
@@ -891,9 +913,7 @@ def calibrate_track(
         raise CalibrationError("no drives given")
     if not (math.isfinite(window) and window >= 1.0):
         raise ParameterError(f"--window: must be ≥ 1 s, got {window}")
-    frame = LocalFrame.around(
-        np.concatenate([r.lat for r in references]), np.concatenate([r.lon for r in references])
-    )
+    frame = LocalFrame.around(np.concatenate([r.lat for r in references]), np.concatenate([r.lon for r in references]))
     theta0 = np.array([getattr(base, n) for n in names], dtype=float)
     model0 = _model(theta0, names, base, geo)
     prepared: list[_TrackDrive] = []
@@ -902,7 +922,12 @@ def calibrate_track(
         if time_offset == "auto":
             offset, score = _time_offset(drive, model0, ref.t, x, y, max_time_offset)
             if not score > 0.5:
-                log.warning("%s: the speeds do not correlate with %s (%.2f): no time offset applied", drive.name, ref.name, score)
+                log.warning(
+                    "%s: the speeds do not correlate with %s (%.2f): no time offset applied",
+                    drive.name,
+                    ref.name,
+                    score,
+                )
                 offset = 0.0
         else:
             offset = float(time_offset)
@@ -1006,7 +1031,9 @@ def calibrate_track(
     )
 
 
-def _whole(d: _TrackDrive, model: OdometryModel) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float]:
+def _whole(
+    d: _TrackDrive, model: OdometryModel
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], float]:
     """The whole drive dead-reckoned from the reference's first sample: path at the reference
     times (of the reference point) and the end error (m)."""
     t = d.drive.wheels.t
@@ -1062,9 +1089,7 @@ def plot_calibration(result: CalibrationResult, path: PathLike, *, title: str | 
         ax.grid(True, lw=0.3)
         if k == 0:
             ax.legend(fontsize=8, loc="best")
-    text = ", ".join(
-        f"{n} {result.values[n]:.4g} ± {result.sigma[n]:.2g}" for n in result.parameters
-    )
+    text = ", ".join(f"{n} {result.values[n]:.4g} ± {result.sigma[n]:.2g}" for n in result.parameters)
     fig.suptitle(title or f"calibrate-odom ({result.method}): {text}", fontsize=10)
     save_figure(fig, path)
 

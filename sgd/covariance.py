@@ -60,7 +60,23 @@ log = logging.getLogger(__name__)
 #: robot_localization's state vector, in its order.
 ROS_STATE = ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "vroll", "vpitch", "vyaw", "ax", "ay", "az")
 #: robot_localization's default process noise (its template ekf.yaml), diagonal in ROS_STATE order.
-ROS_DEFAULT_PROCESS_NOISE = (0.05, 0.05, 0.06, 0.03, 0.03, 0.06, 0.025, 0.025, 0.04, 0.01, 0.01, 0.02, 0.01, 0.01, 0.015)
+ROS_DEFAULT_PROCESS_NOISE = (
+    0.05,
+    0.05,
+    0.06,
+    0.03,
+    0.03,
+    0.06,
+    0.025,
+    0.025,
+    0.04,
+    0.01,
+    0.01,
+    0.02,
+    0.01,
+    0.01,
+    0.015,
+)
 
 #: Shortest stationary segment used (s) and what is cut off at both ends (the wheels' run-down).
 MIN_STATIONARY = 10.0
@@ -96,7 +112,9 @@ def parse_window(text: str) -> tuple[float, float]:
             raise ValueError
         t0, t1 = float(parts[0]), float(parts[1])
     except ValueError:
-        raise ParameterError(f"--stationary: expected auto or T0-T1 (seconds since the log's start), got {text!r}") from None
+        raise ParameterError(
+            f"--stationary: expected auto or T0-T1 (seconds since the log's start), got {text!r}"
+        ) from None
     if not (math.isfinite(t0) and math.isfinite(t1) and 0 <= t0 < t1):
         raise ParameterError(f"--stationary: need 0 ≤ T0 < T1, got {text!r}")
     return t0, t1
@@ -148,9 +166,7 @@ def _read(path: PathLike, *, gps_topic: str = "/gps/fix", truth_topic: str = "/s
             gps.append((t, float(d["latitude"]), float(d["longitude"])))
             frame = str(d.get("frame_id", "gps"))
         elif msg.topic == truth_topic and msg.schema == "sgd.GroundTruth":
-            truth.append(
-                (t, d["lat"], d["lon"], d["yaw"], d["speed"], d["yaw_rate"], d.get("heading_deg", 0.0), 0.0)
-            )
+            truth.append((t, d["lat"], d["lon"], d["yaw"], d["speed"], d["yaw_rate"], d.get("heading_deg", 0.0), 0.0))
     imu.sort()
     motor.sort()
     gps.sort()
@@ -158,15 +174,15 @@ def _read(path: PathLike, *, gps_topic: str = "/gps/fix", truth_topic: str = "/s
     ia = np.array(imu, dtype=float).reshape(-1, 4)
     ma = np.array(motor, dtype=float).reshape(-1, 3)
     ga = np.array(gps, dtype=float).reshape(-1, 3)
-    yaw = ia[:, 1].copy()
-    ok = np.isfinite(yaw)
+    headings: NDArray[np.float64] = ia[:, 1].copy()
+    ok = np.isfinite(headings)
     if ok.any():
-        yaw[ok] = np.unwrap(yaw[ok])
+        headings[ok] = np.unwrap(headings[ok])
     streams = _Streams(
         p,
         first if math.isfinite(first) else 0.0,
         ia[:, 0],
-        yaw,
+        headings,
         ia[:, 2],
         ia[:, 3],
         ma[:, 0],
@@ -395,7 +411,12 @@ def _acf_time(t: NDArray[np.float64], e: NDArray[np.float64]) -> float | None:
 
 
 def _gps_stats(
-    source: Literal["stationary", "truth"], t: NDArray[np.float64], ex: NDArray[np.float64], ey: NDArray[np.float64], *, about_mean: bool
+    source: Literal["stationary", "truth"],
+    t: NDArray[np.float64],
+    ex: NDArray[np.float64],
+    ey: NDArray[np.float64],
+    *,
+    about_mean: bool,
 ) -> GpsStats:
     n = len(t)
     bx, by = (float(ex.mean()), float(ey.mean()))
@@ -408,10 +429,8 @@ def _gps_stats(
     duration = float(t[-1] - t[0]) if n > 1 else 0.0
     tau = max(taus) if taus else None
     step = float(np.median(np.diff(t))) if n > 1 else 1.0
-    if tau is None and n > 20:
-        tau_eff = duration  # never decorrelates: one independent sample
-    else:
-        tau_eff = tau or 0.0
+    # Never decorrelating within the recording: one independent sample.
+    tau_eff = duration if tau is None and n > 20 else (tau or 0.0)
     rho = math.exp(-step / tau_eff) if tau_eff > 0 else 0.0
     effective = max(min(n * (1 - rho) / (1 + rho), float(n)), 1.0)
     return GpsStats(
@@ -493,7 +512,9 @@ def _window_segments(s: _Streams, window: tuple[float, float]) -> list[Segment]:
     return [Segment(s.path.name, t0, t1)]
 
 
-def _antenna_truth(s: _Streams, t: NDArray[np.float64], frame: LocalFrame, geometry: Geometry) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def _antenna_truth(
+    s: _Streams, t: NDArray[np.float64], frame: LocalFrame, geometry: Geometry
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     tr = s.truth
     x, y = frame.to_xy(np.interp(t, tr["t"], tr["lat"]), np.interp(t, tr["t"], tr["lon"]))
     if s.gps_frame == "gps":
@@ -627,7 +648,9 @@ def fit_covariance(
                 exs.append(x - x.mean())
                 eys.append(y - y.mean())
         if ts:
-            gps = _gps_stats("stationary", np.concatenate(ts), np.concatenate(exs), np.concatenate(eys), about_mean=False)
+            gps = _gps_stats(
+                "stationary", np.concatenate(ts), np.concatenate(exs), np.concatenate(eys), about_mean=False
+            )
     if gps is not None and gps.correlation_time is not None and gps.duration < 10 * gps.correlation_time:
         warnings.append(
             f"GPS: the errors are correlated over {gps.correlation_time:.0f} s but only {gps.duration:.0f} s were "
@@ -659,7 +682,9 @@ def fit_covariance(
         res_w.append(w[inside] - np.interp(t[inside], s.truth["t"], s.truth["yaw_rate"]))
     if res_v and sum(len(r) for r in res_v) > 10:
         rv, rw = np.concatenate(res_v), np.concatenate(res_w)
-        odom = OdomStats(len(rv), float(np.var(rv, ddof=1)), float(np.var(rw, ddof=1)), float(rv.mean()), float(rw.mean()))
+        odom = OdomStats(
+            len(rv), float(np.var(rv, ddof=1)), float(np.var(rw, ddof=1)), float(rv.mean()), float(rw.mean())
+        )
 
     # The proposed covariance section.
     changes: dict[str, Any] = {"motion_factor": float(factor)}
@@ -669,17 +694,22 @@ def fit_covariance(
         changes.update(gps_variance=gps.variance)
     if gps is not None:
         changes["gps_correlation_time"] = gps.correlation_time
-    if imu["yaw"] is not None:
-        changes["imu_yaw"] = imu["yaw"].var_zero
-    changes["imu_yaw_rate"] = imu["yaw_rate"].var_zero
-    changes["imu_accel_x"] = imu["accel_x"].var_zero
+    for key, name in (("imu_yaw", "yaw"), ("imu_yaw_rate", "yaw_rate"), ("imu_accel_x", "accel_x")):
+        stats = imu_ok.get(name)
+        if stats is not None:
+            changes[key] = stats.var_zero
     if odom is not None:
         changes.update(odom_vx=odom.var_v, odom_vyaw=odom.var_yaw_rate)
     names = ", ".join(s.path.name for s in streams[:4]) + (f" and {len(streams) - 4} more" if len(streams) > 4 else "")
     changes["source"] = f"sgd fit-covariance: {names}"
     changes["date"] = date or dt.date.today().isoformat()
     for key, value in list(changes.items()):
-        if isinstance(value, float) and key not in ("motion_factor",) and not value > 0 and key != "gps_correlation_time":
+        if (
+            isinstance(value, float)
+            and key not in ("motion_factor",)
+            and not value > 0
+            and key != "gps_correlation_time"
+        ):
             warnings.append(f"{key}: measured {value:g}; kept {getattr(cov0, key)!r}")
             del changes[key]
     covariance = dataclasses.replace(cov0, **changes)
@@ -791,6 +821,16 @@ def ros_parameters(
     }
 
 
+def _yaml_float(v: float) -> str:
+    """A float as every YAML reader takes it for one: with a dot (PyYAML reads ``1e-09`` as text,
+    and ROS 2 refuses arrays that mix integers and doubles)."""
+    text = f"{v:.6g}"
+    mantissa, _, exponent = text.partition("e")
+    if "." not in mantissa and "inf" not in mantissa and "nan" not in mantissa:
+        mantissa += ".0"
+    return mantissa + (f"e{exponent}" if exponent else "")
+
+
 def ros_yaml(params: dict[str, Any]) -> str:
     """robot_localization parameters as YAML text (the 15×15 matrices one row per line)."""
     lines = ["# robot_localization parameters written by sgd fit-covariance", ""]
@@ -803,14 +843,14 @@ def ros_yaml(params: dict[str, Any]) -> str:
                 text = ",\n      ".join(", ".join("true" if v else "false" for v in row) for row in rows)
                 lines.append(f"    {key}: [{text}]")
             elif isinstance(value, list):
-                n = int(round(math.sqrt(len(value))))
+                n = round(math.sqrt(len(value)))
                 rows = [value[i : i + n] for i in range(0, len(value), n)]
-                text = ",\n      ".join(", ".join(f"{v:.6g}" for v in row) for row in rows)
+                text = ",\n      ".join(", ".join(_yaml_float(v) for v in row) for row in rows)
                 lines.append(f"    {key}: [{text}]")
             elif isinstance(value, bool):
                 lines.append(f"    {key}: {'true' if value else 'false'}")
             elif isinstance(value, float):
-                lines.append(f"    {key}: {value!r}")
+                lines.append(f"    {key}: {_yaml_float(value)}")
             else:
                 lines.append(f"    {key}: {value}")
         lines.append("")

@@ -578,7 +578,12 @@ def _scalar(value: Any) -> str:
     if isinstance(value, dict):
         return "{" + ", ".join(f"{k}: {_scalar(v)}" for k, v in value.items()) + "}"
     if isinstance(value, float):
-        return repr(value)  # shortest round-trip form
+        # The shortest round-trip form, with a dot in the mantissa: PyYAML reads 1e-09 as text.
+        number = repr(value)
+        mantissa, _, exponent = number.partition("e")
+        if "." not in mantissa and "inf" not in mantissa and "nan" not in mantissa:
+            number = mantissa + ".0" + (f"e{exponent}" if exponent else "")
+        return number
     text: str = yaml.safe_dump(value, default_flow_style=True, allow_unicode=True, width=1 << 16)
     return text.strip().removesuffix("...").strip()
 

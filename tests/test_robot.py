@@ -153,3 +153,12 @@ def test_battery_model_and_reserve() -> None:
     assert b.trip_energy_wh(1000.0, climb_m=10.0) == pytest.approx(flat + 1.163, rel=1e-9)
     assert b.capacity_ah == pytest.approx(4.4)
     assert b.trip_allowed(0.5, 10.0) and not b.trip_allowed(0.21, 10.0)
+
+
+def test_tiny_and_huge_floats_read_back(tmp_path: Path) -> None:
+    # PyYAML reads "1e-09" as text: the writer must put a dot into the mantissa.
+    robot = dataclasses.replace(default_robot(), covariance=Covariance(odom_vy=1e-9, gps_variance=2e20))
+    path = tmp_path / "robot.yaml"
+    save_robot(robot, path)
+    assert "odom_vy: 1.0e-09" in path.read_text(encoding="utf-8")
+    assert load_robot(path) == robot

@@ -73,15 +73,23 @@ def main() -> None:
         city_osm = work / "city.aug.osm"
         write_osm(city, city_osm)
         walkable = sum(1 for w in city.ways.values() if w.tags.get("sgd:walkable") != "no" and "highway" in w.tags)
-        print(f"city: {args.tiles} tiles, {len(city.nodes)} OSM nodes, {walkable} walkable ways, {city_osm.stat().st_size / 1e6:.0f} MB")
+        print(
+            f"city: {args.tiles} tiles, {len(city.nodes)} OSM nodes, {walkable} walkable ways, {city_osm.stat().st_size / 1e6:.0f} MB"
+        )
         seconds, rss, stderr = run_measured(
             [sgd, "mesh", str(city_osm), "-o", str(work / "city.nav"), "--graph", str(work / "city.npz")]
         )
         print(stderr.strip().splitlines()[-1])
         graph = load_graph(work / "city.npz")
-        print(f"sgd mesh (read + mesh + write .npz and .nav): {seconds:.1f} s wall, peak RSS {rss:.0f} MB, {graph.n_nodes} mesh nodes")
-        print(f".nav {(work / 'city.nav').stat().st_size / 1e6:.0f} MB, .npz {(work / 'city.npz').stat().st_size / 1e6:.0f} MB")
-        print(f"load compact graph: city {median_load(work / 'city.npz') * 1000:.0f} ms, park {median_load(data_path('lohmuehlenpark.npz')) * 1000:.1f} ms")
+        print(
+            f"sgd mesh (read + mesh + write .npz and .nav): {seconds:.1f} s wall, peak RSS {rss:.0f} MB, {graph.n_nodes} mesh nodes"
+        )
+        print(
+            f".nav {(work / 'city.nav').stat().st_size / 1e6:.0f} MB, .npz {(work / 'city.npz').stat().st_size / 1e6:.0f} MB"
+        )
+        print(
+            f"load compact graph: city {median_load(work / 'city.npz') * 1000:.0f} ms, park {median_load(data_path('lohmuehlenpark.npz')) * 1000:.1f} ms"
+        )
         try:
             import osmnx  # noqa: F401
         except ImportError:

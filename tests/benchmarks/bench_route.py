@@ -17,7 +17,6 @@ Run on demand: ``python tests/benchmarks/bench_route.py [--city DIR_WITH_city.np
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import time
 from collections.abc import Callable
@@ -100,7 +99,9 @@ def bench(graph: NavGraph, label: str, n_pairs: int, peer_pairs: int, *, with_ro
     build = time.perf_counter() - t0
     x, y, h = graph.x, graph.y, costs.h_scale
     nx_times, nx_costs = timed(
-        lambda s, t: nx.astar_path_length(nxg, s, t, heuristic=lambda a, b: h * float(np.hypot(x[a] - x[b], y[a] - y[b])), weight="weight"),
+        lambda s, t: nx.astar_path_length(
+            nxg, s, t, heuristic=lambda a, b: h * float(np.hypot(x[a] - x[b], y[a] - y[b])), weight="weight"
+        ),
         few,
     )
     _agree(nx_costs, check, "networkx")
@@ -118,14 +119,16 @@ def bench(graph: NavGraph, label: str, n_pairs: int, peer_pairs: int, *, with_ro
 
         ig = igraph.Graph(n=graph.n_nodes, edges=list(zip(src.tolist(), dst.tolist(), strict=True)), directed=True)
         ig.es["w"] = w.tolist()
-        ig_times, ig_costs = timed(lambda s, t: float(ig.distances(source=s, target=t, weights="w", mode="out")[0][0]), few)
+        ig_times, ig_costs = timed(
+            lambda s, t: float(ig.distances(source=s, target=t, weights="w", mode="out")[0][0]), few
+        )
         _agree(ig_costs, check, "igraph")
         rows.append(("igraph.distances (Dijkstra)", ig_times, f"{len(few)} pairs"))
     except ImportError:
         print("  igraph: not installed")
     try:
-        import pandas as pd
         import pandana
+        import pandas as pd
 
         t0 = time.perf_counter()
         net = pandana.Network(
@@ -158,12 +161,20 @@ def main() -> None:
     parser.add_argument("--city", type=Path, help="directory holding city.npz (from bench_mesh.py --keep)")
     args = parser.parse_args()
     park = load_map()
-    bench(park.graph, "meshed park (embedded default map)", args.pairs, args.peer_pairs, with_route=Router(park.graph, addresses=park.addresses))
+    bench(
+        park.graph,
+        "meshed park (embedded default map)",
+        args.pairs,
+        args.peer_pairs,
+        with_route=Router(park.graph, addresses=park.addresses),
+    )
     if args.city is not None:
         city = load_graph(args.city / "city.npz")
         bench(city, "synthetic city", min(args.pairs, 300), min(args.peer_pairs, 20))
     else:
-        print(f"\n(no --city: run bench_mesh.py --keep DIR first for the city figures; park graph {data_path('lohmuehlenpark.npz')})")
+        print(
+            f"\n(no --city: run bench_mesh.py --keep DIR first for the city figures; park graph {data_path('lohmuehlenpark.npz')})"
+        )
     sys.stdout.flush()
 
 
