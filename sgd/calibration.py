@@ -80,6 +80,8 @@ UNDETERMINED = 0.10
 POORLY_DETERMINED = 0.01
 #: Correlations above this are named in the warnings.
 CORRELATION_LIMIT = 0.99
+#: The speeds of odometry and reference must correlate this well for the clocks to be aligned on them.
+MIN_SPEED_CORRELATION = 0.8
 #: Fitting the track width needs at least this much turning (degrees, summed absolutely).
 MIN_TURN_DEG = 90.0
 #: Reference fixes with a larger reported σ (m) are not a reference.
@@ -921,9 +923,10 @@ def calibrate_track(
         x, y = frame.to_xy(ref.lat, ref.lon)
         if time_offset == "auto":
             offset, score = _time_offset(drive, model0, ref.t, x, y, max_time_offset)
-            if not score > 0.5:
+            if not score > MIN_SPEED_CORRELATION:
                 log.warning(
-                    "%s: the speeds do not correlate with %s (%.2f): no time offset applied",
+                    "%s: cannot align the clocks with %s: the speeds correlate only %.2f (a steady speed has "
+                    "nothing to align on); no time offset applied",
                     drive.name,
                     ref.name,
                     score,

@@ -139,6 +139,7 @@ class _Streams:
     gps_lon: NDArray[np.float64]
     gps_frame: str
     truth: dict[str, NDArray[np.float64]] = field(default_factory=dict)
+    receiver: str = "gnss"  # "rtk" when the receiver reports RTK solutions (quality 4/5)
 
 
 def _read(path: PathLike, *, gps_topic: str = "/gps/fix", truth_topic: str = "/sim/truth") -> _Streams:
@@ -152,6 +153,7 @@ def _read(path: PathLike, *, gps_topic: str = "/gps/fix", truth_topic: str = "/s
     truth: list[tuple[float, float, float, float, float, float, float, float]] = []
     first = math.inf
     frame = "gps"
+    rtk = False
     for msg in reader.messages(raw=False):
         t = msg.publish_time / 1e9
         first = min(first, msg.log_time / 1e9)
@@ -165,6 +167,8 @@ def _read(path: PathLike, *, gps_topic: str = "/gps/fix", truth_topic: str = "/s
         elif msg.topic == gps_topic and msg.schema == "foxglove.LocationFix":
             gps.append((t, float(d["latitude"]), float(d["longitude"])))
             frame = str(d.get("frame_id", "gps"))
+        elif msg.topic == gps_topic.rsplit("/", 1)[0] + "/status" and d.get("quality") in (4, 5):
+            rtk = True
         elif msg.topic == truth_topic and msg.schema == "sgd.GroundTruth":
             truth.append((t, d["lat"], d["lon"], d["yaw"], d["speed"], d["yaw_rate"], d.get("heading_deg", 0.0), 0.0))
     imu.sort()
@@ -192,6 +196,7 @@ def _read(path: PathLike, *, gps_topic: str = "/gps/fix", truth_topic: str = "/s
         ga[:, 1],
         ga[:, 2],
         frame,
+        receiver="rtk" if rtk else "gnss",
     )
     if truth:
         ta = np.array(truth, dtype=float)
@@ -622,7 +627,16 @@ def fit_covariance(
     # GPS.
     datasheet = gps_from_cep(gps_cep) if gps_cep is not None else None
     gps: GpsStats | None = None
-    with_truth = [s for s in streams if s.truth and len(s.gps_t) > 20]
+    # One receiver's statistics: the logs of the first log's kind (RTK or not) are pooled.
+    with_fixes = [s for s in streams if len(s.gps_t) > 20]
+    kind = with_fixes[0].receiver if with_fixes else "gnss"
+    for s in with_fixes:
+        if s.receiver != kind:
+            warnings.append(
+                f"{s.path.name}: another GPS receiver ({s.receiver}) than {with_fixes[0].path.name}'s: left out of the GPS statistics"
+            )
+    with_fixes = [s for s in with_fixes if s.receiver == kind]
+    with_truth = [s for s in with_fixes if s.truth]
     if with_truth:
         frame = LocalFrame(float(with_truth[0].gps_lat[0]), float(with_truth[0].gps_lon[0]))
         ts, exs, eys = [], [], []
@@ -637,7 +651,7 @@ def fit_covariance(
         gps = _gps_stats("truth", np.concatenate(ts), np.concatenate(exs), np.concatenate(eys), about_mean=False)
     else:
         ts, exs, eys = [], [], []
-        for s in streams:
+        for s in with_fixes:
             for seg in (g for g in segments if g.log == s.path.name):
                 k = (s.gps_t >= seg.start) & (s.gps_t <= seg.end)
                 if k.sum() < 10:

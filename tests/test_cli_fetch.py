@@ -15,7 +15,7 @@ from sgd.osmio import read_osm
 BOX = "53.5545,10.0205,53.5565,10.0230"
 
 
-WORKING = ["fetch", "validate", "augment", "mesh", "route", "log"]
+WORKING = ["fetch", "validate", "augment", "mesh", "route", "calibrate-odom", "fit-covariance", "log"]
 
 
 def test_help_lists_only_working_commands(run_sgd) -> None:
