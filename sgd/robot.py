@@ -80,14 +80,13 @@ import io
 import logging
 import math
 import re
-import types
-import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
 from .errors import InputError, NotFoundError
 from .fileio import PathLike, atomic_output
+from .schema import dataclass_from_mapping, plain
 
 __all__ = [
     "ROBOT_FILE_VERSION",
@@ -406,57 +405,6 @@ def _check_robot(r: Robot) -> None:
 # -- YAML / dict conversion --------------------------------------------------------------------
 
 
-def _convert(value: Any, hint: Any, where: str) -> Any:
-    origin = typing.get_origin(hint)
-    args = typing.get_args(hint)
-    if origin in (typing.Union, types.UnionType):
-        if value is None and type(None) in args:
-            return None
-        return _convert(value, next(a for a in args if a is not type(None)), where)
-    if origin is Literal:
-        if value not in args:
-            raise RobotFileError(f"{where}: must be one of {', '.join(map(str, args))}, got {value!r}")
-        return value
-    if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise RobotFileError(f"{where}: expected an integer, got {value!r}")
-        return value
-    if hint is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise RobotFileError(f"{where}: expected a finite number, got {value!r}")
-        return float(value)
-    if hint is str:
-        if isinstance(value, (dt.date, dt.datetime)):  # YAML reads unquoted dates as dates
-            return value.isoformat()
-        if not isinstance(value, str):
-            raise RobotFileError(f"{where}: expected text, got {value!r}")
-        return value
-    if origin is dict:
-        if not isinstance(value, dict):
-            raise RobotFileError(f"{where}: expected a mapping, got {value!r}")
-        return {str(k): _convert(v, args[1], f"{where}.{k}") for k, v in value.items()}
-    if dataclasses.is_dataclass(hint):
-        return _dataclass_from(hint, value, where)
-    raise RobotFileError(f"{where}: unsupported value {value!r}")  # pragma: no cover - schema bug
-
-
-def _dataclass_from(cls: Any, value: Any, where: str) -> Any:
-    if value is None:
-        return cls()
-    if not isinstance(value, dict):
-        raise RobotFileError(f"{where or 'robot'}: expected a mapping, got {value!r}")
-    hints = typing.get_type_hints(cls)
-    names = [f.name for f in dataclasses.fields(cls)]
-    kwargs = {}
-    for raw_key, raw in value.items():
-        key = str(raw_key)
-        path = f"{where}.{key}" if where else key
-        if key not in names:
-            raise RobotFileError(f"{path}: unknown key (known: {', '.join(names)})")
-        kwargs[key] = _convert(raw, hints[key], path)
-    return cls(**kwargs)
-
-
 def robot_from_dict(data: dict[str, Any] | None) -> Robot:
     """A :class:`Robot` from a mapping (parsed YAML); missing keys take the defaults.
 
@@ -465,24 +413,12 @@ def robot_from_dict(data: dict[str, Any] | None) -> Robot:
     RobotFileError
         An unknown key, a value of the wrong type or out of range; the message names the key.
     """
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise RobotFileError(f"robot: expected a mapping at the top level, got {type(data).__name__}")
-    return _dataclass_from(Robot, data, "")  # type: ignore[no-any-return]
-
-
-def _plain(value: Any) -> Any:
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    return value
+    return dataclass_from_mapping(Robot, data, error=RobotFileError, root="robot", none_is_default=True)  # type: ignore[no-any-return]
 
 
 def robot_to_dict(robot: Robot) -> dict[str, Any]:
     """The robot as plain data (YAML/JSON-able), ``version`` first; :func:`robot_from_dict` reads it back."""
-    data = _plain(robot)
+    data = plain(robot)
     return {"version": data.pop("version"), **data}
 
 

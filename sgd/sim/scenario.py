@@ -30,14 +30,13 @@ from __future__ import annotations
 import dataclasses
 import datetime as dt
 import math
-import types
-import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
 from ..errors import ParameterError
 from ..fileio import read_yaml_file
+from ..schema import dataclass_from_mapping, plain
 
 __all__ = [
     "AutopilotConfig",
@@ -411,80 +410,6 @@ def _check_scenario(s: Scenario) -> None:
 _ALIASES = {"from": "from_"}
 
 
-def _convert(value: Any, hint: Any, where: str) -> Any:
-    origin = typing.get_origin(hint)
-    args = typing.get_args(hint)
-    if origin in (typing.Union, types.UnionType):
-        if value is None and type(None) in args:
-            return None
-        inner = [a for a in args if a is not type(None)]
-        return _convert(value, inner[0], where)
-    if origin is Literal:
-        if value not in args:
-            raise ScenarioError(f"{where}: must be one of {', '.join(map(str, args))}, got {value!r}")
-        return value
-    if hint is bool:
-        if not isinstance(value, bool):
-            raise ScenarioError(f"{where}: expected true or false, got {value!r}")
-        return value
-    if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ScenarioError(f"{where}: expected an integer, got {value!r}")
-        return value
-    if hint is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise ScenarioError(f"{where}: expected a finite number, got {value!r}")
-        return float(value)
-    if hint is str:
-        if isinstance(value, dt.datetime):  # YAML reads unquoted ISO times as datetimes
-            return value.isoformat().replace("+00:00", "Z")
-        if not isinstance(value, str):
-            raise ScenarioError(f"{where}: expected text, got {value!r}")
-        return value
-    if origin is tuple:
-        if not isinstance(value, (list, tuple)):
-            raise ScenarioError(f"{where}: expected a list, got {value!r}")
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_convert(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
-        if len(value) != len(args):
-            raise ScenarioError(f"{where}: expected {len(args)} values, got {len(value)}")
-        return tuple(_convert(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
-    if origin is dict:
-        if not isinstance(value, dict):
-            raise ScenarioError(f"{where}: expected a mapping, got {value!r}")
-        out = {}
-        for k, v in value.items():
-            try:
-                key = int(k)
-            except (TypeError, ValueError):
-                raise ScenarioError(f"{where}: keys must be OSM way ids, got {k!r}") from None
-            out[key] = _convert(v, args[1], f"{where}.{k}")
-        return out
-    if dataclasses.is_dataclass(hint):
-        return _dataclass_from(hint, value, where)
-    raise ScenarioError(f"{where}: unsupported value {value!r}")  # pragma: no cover - schema bug
-
-
-def _dataclass_from(cls: Any, value: Any, where: str) -> Any:
-    if not isinstance(value, dict):
-        raise ScenarioError(f"{where}: expected a mapping, got {value!r}")
-    hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    kwargs = {}
-    for raw_key, raw in value.items():
-        key = _ALIASES.get(str(raw_key), str(raw_key))
-        if key not in names:
-            known = ", ".join(sorted(n.rstrip("_") for n in names))
-            raise ScenarioError(f"{where}.{raw_key}: unknown key (known: {known})")
-        kwargs[key] = _convert(raw, hints[key], f"{where}.{raw_key}" if where else str(raw_key))
-    try:
-        return cls(**kwargs)
-    except TypeError as exc:
-        raise ScenarioError(f"{where or 'scenario'}: {exc}") from None
-    except ScenarioError as exc:
-        raise ScenarioError(f"{where}: {exc}" if where and not str(exc).startswith(where) else str(exc)) from None
-
-
 def scenario_from_dict(data: dict[str, Any] | None) -> Scenario:
     """Build a :class:`Scenario` from a mapping (parsed YAML); missing keys take defaults.
 
@@ -493,15 +418,16 @@ def scenario_from_dict(data: dict[str, Any] | None) -> Scenario:
     ScenarioError
         An unknown key, a value of the wrong type or out of range; the message names the key.
     """
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise ScenarioError(f"scenario: expected a mapping at the top level, got {type(data).__name__}")
-    if "autopilot" in data and data["autopilot"] in (None, False):
-        data = {**data, "autopilot": None}
-        result: Scenario = _dataclass_from(Scenario, {k: v for k, v in data.items() if k != "autopilot"}, "")
+
+    def build(value: Any) -> Scenario:
+        return dataclass_from_mapping(  # type: ignore[no-any-return]
+            Scenario, value, error=ScenarioError, root="scenario", aliases=_ALIASES, int_keys="OSM way ids"
+        )
+
+    if isinstance(data, dict) and "autopilot" in data and data["autopilot"] in (None, False):
+        result = build({k: v for k, v in data.items() if k != "autopilot"})
         return dataclasses.replace(result, autopilot=None)
-    return _dataclass_from(Scenario, data, "")  # type: ignore[no-any-return]
+    return build(data)
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -527,22 +453,6 @@ def load_scenario(path: str | Path) -> Scenario:
     return scenario
 
 
-def _plain(value: Any) -> Any:
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        out = {}
-        for f in dataclasses.fields(value):
-            item = getattr(value, f.name)
-            if isinstance(value, Position) and item is None:
-                continue
-            out[f.name.rstrip("_")] = _plain(item)
-        return out
-    if isinstance(value, tuple):
-        return [_plain(v) for v in value]
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    return value
-
-
 def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     """The scenario as plain data (YAML/JSON-able); ``scenario_from_dict`` reads it back."""
-    return _plain(scenario)  # type: ignore[no-any-return]
+    return plain(scenario, skip_none_in=(Position,))  # type: ignore[no-any-return]
