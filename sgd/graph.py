@@ -87,6 +87,27 @@ class Closure:
         return cls(str(d.get("reason") or ""), d.get("from"), d.get("until"), str(d.get("id") or ""))
 
 
+@dataclass(frozen=True, eq=False)
+class GraphLists:
+    """Python-list copies of the arrays that per-element loops read (instructions, reports)."""
+
+    node_id: list[int]
+    lat: list[float]
+    lon: list[float]
+    x: list[float]
+    y: list[float]
+    anchor: list[int]
+    barrier: list[int]
+    curb: list[float]
+    crossing: list[int]
+    length: list[float]
+    side: list[int]
+    surface: list[int]
+    highway: list[int]
+    way_name: list[int]
+    edge_kind: list[int]
+
+
 def _f32(values: Any) -> NDArray[np.float32]:
     return np.ascontiguousarray(values, dtype=np.float32)
 
@@ -181,6 +202,25 @@ class NavGraph:
             if target[j] == v:
                 return j
         return -1
+
+    def lists(self) -> GraphLists:
+        """The arrays as Python lists (cached): element-wise loops over numpy are slow."""
+        cached = self.__dict__.get("_lists")
+        if cached is None:
+            cached = self.__dict__["_lists"] = GraphLists(
+                **{name: getattr(self, name).tolist() for name in GraphLists.__dataclass_fields__}
+            )
+        return cached  # type: ignore[no-any-return]
+
+    def centre_edge(self, u: int, v: int) -> int:
+        """The centreline edge u → v, or -1 (a dict lookup, cached per graph)."""
+        table = self.__dict__.get("_centre_edges")
+        if table is None:
+            centre = np.nonzero(self.edge_kind == EDGE_CENTRE)[0]
+            src = self.source()[centre].tolist()
+            dst = self.target[centre].tolist()
+            table = self.__dict__["_centre_edges"] = dict(zip(zip(src, dst, strict=True), centre.tolist(), strict=True))
+        return table.get((u, v), -1)  # type: ignore[no-any-return]
 
     def counts(self) -> dict[str, int]:
         kinds = np.bincount(self.kind, minlength=3)

@@ -233,8 +233,10 @@ def instructions_for_route(route: Route, *, lang: str = "en") -> list[Instructio
     """The instructions of a route (see the module docstring)."""
     t = text_for(lang)
     g = route.graph
+    L = g.lists()
     path = route.path
-    anchors = [int(g.anchor[i]) for i in path]
+    edges = route.edges
+    anchors = [L.anchor[i] for i in path]
     # the walk along the centrelines, with the distance at which each centre node is reached
     centre: list[int] = []
     reached_at: list[float] = []
@@ -242,11 +244,11 @@ def instructions_for_route(route: Route, *, lang: str = "en") -> list[Instructio
     travelled = 0.0
     for k, a in enumerate(anchors):
         if k > 0:
-            travelled += float(g.length[route.edges[k - 1]])
+            travelled += L.length[edges[k - 1]]
         if not centre or centre[-1] != a:
             centre.append(a)
             reached_at.append(travelled)
-            side_at.append(int(g.side[route.edges[k - 1]]) if k > 0 else 0)
+            side_at.append(L.side[edges[k - 1]] if k > 0 else 0)
     total = route.length_m
     out: list[Instruction] = []
     last_at = 0.0
@@ -262,33 +264,27 @@ def instructions_for_route(route: Route, *, lang: str = "en") -> list[Instructio
         text = t[template].format(after=after, **values)
         text = text[0].upper() + text[1:]
         node = centre[index] if index < len(centre) else centre[-1]
-        out.append(
-            Instruction(kind, distance, at, int(g.node_id[node]), float(g.lat[node]), float(g.lon[node]), mod, text)
-        )
+        out.append(Instruction(kind, distance, at, L.node_id[node], L.lat[node], L.lon[node], mod, text))
         last_at = at
 
-    def edge_between(a: int, b: int) -> int:
-        e = g.edge_index(a, b)
-        if e >= 0 and g.edge_kind[e] == EDGE_CENTRE:
-            return e
-        return -1
+    edge_between = g.centre_edge
 
     def name_of(e: int) -> str:
-        return g.way_names[int(g.way_name[e])] if e >= 0 else ""
+        return g.way_names[L.way_name[e]] if e >= 0 else ""
 
     def onto(e: int, key: str) -> str:
         name = name_of(e)
         if name:
             return t[key].format(name=name)
-        highway = g.highway_names[int(g.highway[e])] if e >= 0 else ""
+        highway = g.highway_names[L.highway[e]] if e >= 0 else ""
         label = _HIGHWAY[lang].get(highway)
         return t[key].format(name=label) if label and key == "onto" else ""
 
     if len(centre) < 2:
         emit("arrive", 0, total, None, "arrive", dest=route.dest.label)
         return out
-    xs = [float(g.x[c]) for c in centre]
-    ys = [float(g.y[c]) for c in centre]
+    xs = [L.x[c] for c in centre]
+    ys = [L.y[c] for c in centre]
     cum = [0.0]
     for i in range(1, len(centre)):
         cum.append(cum[-1] + math.hypot(xs[i] - xs[i - 1], ys[i] - ys[i - 1]))
@@ -326,19 +322,20 @@ def instructions_for_route(route: Route, *, lang: str = "en") -> list[Instructio
         compass=_COMPASS[lang][int((bearing + 22.5) // 45) % 8],
         onto=onto(first, "onto"),
     )
-    surface = int(g.surface[first]) if first >= 0 else -1
+    surface = L.surface[first] if first >= 0 else -1
     current_name = name_of(first)
     for i in range(1, len(centre) - 1):
         b, c = centre[i], centre[i + 1]
         at = reached_at[i]
         e_out = edge_between(b, c)
-        if g.curb[b] == g.curb[b] and g.curb[b] > 0:
-            emit("kerb", i, at, None, "kerb", height=f"{g.curb[b] * 100:.0f}")
-        if g.barrier[b]:
-            name = g.barrier_names[int(g.barrier[b])]
+        curb = L.curb[b]
+        if curb == curb and curb > 0:  # not NaN
+            emit("kerb", i, at, None, "kerb", height=f"{curb * 100:.0f}")
+        if L.barrier[b]:
+            name = g.barrier_names[L.barrier[b]]
             side = "left" if side_at[min(i + 1, len(side_at) - 1)] > 0 else "right"
             emit("barrier", i, at, None, "barrier", barrier=_BARRIER[lang].get(name, name), side=t[side])
-        if g.crossing[b]:
+        if L.crossing[b]:
             emit("crossing", i, at, None, "crossing")
         modifier = _modifier(turns[i]) if keep_turn[i] else None
         if modifier is not None and (degree[b] >= 3 or abs(turns[i]) >= 45):
@@ -354,9 +351,9 @@ def instructions_for_route(route: Route, *, lang: str = "en") -> list[Instructio
             emit("continue", i, at, "straight", "continue", onto=onto(e_out, "onto_continue"))
             current_name = name_of(e_out)
         if e_out >= 0:
-            if g.highway_names[int(g.highway[e_out])] == "steps":
+            if g.highway_names[L.highway[e_out]] == "steps":
                 emit("steps", i, at, None, "steps")
-            new_surface = int(g.surface[e_out])
+            new_surface = L.surface[e_out]
             if surface >= 0 and new_surface != surface and g.surface_names[new_surface]:
                 label = _SURFACE[lang].get(g.surface_names[new_surface], g.surface_names[new_surface])
                 emit("surface", i, at, None, "surface", surface=label)
@@ -371,5 +368,5 @@ def _centre_degree(g: NavGraph) -> Any:
     degree = g.__dict__.get("_centre_degree")
     if degree is None:
         centre = g.edge_kind == EDGE_CENTRE
-        degree = g.__dict__["_centre_degree"] = np.bincount(g.source()[centre], minlength=g.n_nodes)
+        degree = g.__dict__["_centre_degree"] = np.bincount(g.source()[centre], minlength=g.n_nodes).tolist()
     return degree

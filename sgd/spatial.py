@@ -48,27 +48,26 @@ class GridIndex:
         sorted_keys = keys[self.order]
         self.keys, self.starts = np.unique(sorted_keys, return_index=True)
         self.ends = np.append(self.starts[1:], n)
+        # cell key → (start, end) into `order`: queries touch a few cells, a dict beats numpy calls
+        self._slices = dict(zip(self.keys.tolist(), zip(self.starts.tolist(), self.ends.tolist(), strict=True), strict=True))
 
-    def _cells(self, px: float, py: float, r: float) -> NDArray[np.int64]:
+    def within(self, px: float, py: float, r: float) -> NDArray[np.int64]:
+        """Indices of the points within distance r of (px, py), nearest first."""
         lo_x = max(0, math.floor((px - r - self.x0) / self.cell))
         hi_x = min(self.nx - 1, math.floor((px + r - self.x0) / self.cell))
         lo_y = max(0, math.floor((py - r - self.y0) / self.cell))
         hi_y = min(self.ny - 1, math.floor((py + r - self.y0) / self.cell))
-        if hi_x < lo_x or hi_y < lo_y:
+        parts = []
+        slices = self._slices
+        for ix in range(lo_x, hi_x + 1):
+            base = ix * self.ny
+            for iy in range(lo_y, hi_y + 1):
+                hit = slices.get(base + iy)
+                if hit is not None:
+                    parts.append(self.order[hit[0] : hit[1]])
+        if not parts:
             return np.zeros(0, dtype=np.int64)
-        gx, gy = np.meshgrid(np.arange(lo_x, hi_x + 1), np.arange(lo_y, hi_y + 1), indexing="ij")
-        wanted = (gx * self.ny + gy).ravel()  # ascending, like self.keys
-        pos = np.searchsorted(self.keys, wanted)
-        inside = pos < self.keys.shape[0]
-        pos, wanted = pos[inside], wanted[inside]
-        return pos[self.keys[pos] == wanted]  # the occupied cells among them
-
-    def within(self, px: float, py: float, r: float) -> NDArray[np.int64]:
-        """Indices of the points within distance r of (px, py), nearest first."""
-        cells = self._cells(px, py, r)
-        if cells.size == 0:
-            return np.zeros(0, dtype=np.int64)
-        idx = np.concatenate([self.order[self.starts[c] : self.ends[c]] for c in cells.tolist()])
+        idx = np.concatenate(parts) if len(parts) > 1 else parts[0]
         d2 = (self.x[idx] - px) ** 2 + (self.y[idx] - py) ** 2
         keep = d2 <= r * r
         idx, d2 = idx[keep], d2[keep]
