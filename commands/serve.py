@@ -66,6 +66,14 @@ def serve(
         ),
     ] = None,
     watch: Annotated[bool, typer.Option("--watch", help="Reload the map when its file changes.")] = False,
+    processes: Annotated[
+        int | None,
+        typer.Option(
+            "--processes",
+            help="Worker processes for routes, each with its own copy of the map (default: the cores if more than one; 0 = threads only).",
+            min=0,
+        ),
+    ] = None,
     workers: Annotated[
         int | None, typer.Option("--workers", help="Threads for route searches (default: the cores).", min=1)
     ] = None,
@@ -95,6 +103,7 @@ def serve(
         port=port,
         token=token,
         workers=workers or os.cpu_count() or 1,
+        processes=processes if processes is not None else ((os.cpu_count() or 1) if (os.cpu_count() or 1) > 1 else 0),
         max_connections=max_connections,
         request_timeout_s=request_timeout,
         idle_timeout_s=idle_timeout,

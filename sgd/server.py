@@ -103,6 +103,9 @@ class ServerConfig:
         The shared secret robots send as ``"token"``; required when ``host`` is not loopback.
     workers
         Threads for route searches (default: the number of cores).
+    processes
+        Worker processes for route searches (0: threads of this process). Routes are mostly
+        Python, which runs one thread at a time; processes use every core.
     max_connections, max_pending
         At most this many connections, and queued searches (default: ``max_connections``).
     max_line_bytes
@@ -122,6 +125,7 @@ class ServerConfig:
     port: int = 7070
     token: str | None = None
     workers: int = field(default_factory=lambda: os.cpu_count() or 1)
+    processes: int = 0
     max_connections: int = 256
     max_pending: int | None = None
     max_line_bytes: int = 65536
@@ -141,6 +145,8 @@ class ServerConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ParameterError(f"{name}: must be a positive integer, got {value!r}")
+        if not isinstance(self.processes, int) or self.processes < 0:
+            raise ParameterError(f"processes: must be 0 or a positive integer, got {self.processes!r}")
         if self.max_pending is not None and self.max_pending < 1:
             raise ParameterError(f"max_pending: must be a positive integer, got {self.max_pending!r}")
         for name in (
@@ -190,8 +196,11 @@ def is_loopback(host: str) -> bool:
 def error_fields(exc: BaseException) -> tuple[str, str, dict[str, Any]]:
     """(code, message, extra fields) of the error answer for an exception."""
     from .addresses import AddressNotFoundError
+    from .routeworker import RemoteError
 
     message = str(exc)
+    if isinstance(exc, RemoteError):
+        return exc.code, message, exc.extra
     if isinstance(exc, ServerError):
         return exc.code, message, {}
     if isinstance(exc, UnknownObstacleError):
@@ -231,10 +240,18 @@ class _MapState:
     placements: dict[int, Placement]
     unplaced: dict[int, str]  # obstacle id → why it could not be placed on this map
     masks: tuple[NDArray[np.uint8] | None, NDArray[np.uint8] | None] = (None, None)
+    packed: tuple[bytes | None, bytes | None] = (None, None)  # the masks as sent to worker processes
+    procs: concurrent.futures.ProcessPoolExecutor | None = None
 
     def rebuild_masks(self) -> None:
         # fresh arrays, never changed in place: searches in flight keep the ones they took
-        self.masks = self.mapper.masks(self.placements.values())
+        self._set_masks(self.mapper.masks(self.placements.values()))
+
+    def _set_masks(self, masks: tuple[NDArray[np.uint8] | None, NDArray[np.uint8] | None]) -> None:
+        from .routeworker import pack_mask
+
+        self.masks = masks
+        self.packed = (pack_mask(masks[0]), pack_mask(masks[1]))
 
     def add(self, obstacle_id: int, placement: Placement) -> None:
         self.placements[obstacle_id] = placement
@@ -243,7 +260,7 @@ class _MapState:
         edges = np.zeros(self.router.graph.n_edges, dtype=np.uint8) if edges is None else edges.copy()
         nodes[list(placement.nodes)] = 1
         edges[list(placement.edges)] = 1
-        self.masks = (nodes, edges)
+        self._set_masks((nodes, edges))
 
     def place(self, obstacle: Obstacle) -> None:
         try:
@@ -509,6 +526,7 @@ class MapServer:
                 list(self._active.values()),
                 self.clock(),
             )
+            self._state.procs = await asyncio.to_thread(self._start_processes, 1)
             try:
                 self._server = await asyncio.start_server(
                     self._on_connection, cfg.host, cfg.port, reuse_address=True, backlog=128
@@ -567,7 +585,36 @@ class MapServer:
                 await asyncio.wait_for(self._server.wait_closed(), timeout=1.0)
         await self._shutdown_pools()
 
+    def _start_processes(self, generation: int) -> concurrent.futures.ProcessPoolExecutor | None:
+        """The route worker processes for one map generation (None when ``processes`` is 0)."""
+        count = self.config.processes
+        if count <= 0:
+            return None
+        import multiprocessing
+
+        from .routeworker import init_worker, warm_up
+
+        pool = concurrent.futures.ProcessPoolExecutor(
+            max_workers=count,
+            # spawn, not fork: this process has threads (event loop, pools) that fork would copy badly
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=init_worker,
+            initargs=(self.map_source, self.addresses, self.profile_paths, generation),
+        )
+        try:
+            for future in [pool.submit(warm_up) for _ in range(count)]:
+                future.result(timeout=120)
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        log.info("route worker processes: %d for map generation %d", count, generation)
+        return pool
+
     async def _shutdown_pools(self) -> None:
+        state = self._state
+        if state is not None and state.procs is not None:
+            state.procs.shutdown(wait=False, cancel_futures=True)
+            state.procs = None
         if self._store is not None and self._db_pool is not None:
             with contextlib.suppress(Exception):
                 await self._db(self._store.close)
@@ -633,7 +680,20 @@ class MapServer:
                 if obstacle.id not in state.placements and obstacle.id not in state.unplaced:
                     state.place(obstacle)
             state.rebuild_masks()
+            try:
+                state.procs = await asyncio.to_thread(self._start_processes, state.generation)
+            except Exception as exc:
+                self._last_reload_error = f"worker processes: {exc}"
+                log.error(
+                    "map reload (%s): worker processes failed; still serving generation %d: %s",
+                    reason,
+                    old.generation,
+                    exc,
+                )
+                return False
             self._state = state  # the swap: later requests see the new map, those in flight the old
+            if old.procs is not None:
+                old.procs.shutdown(wait=False)  # searches in flight on the old map finish first
             self._map_stamp = stamp
             self._last_reload_error = None
             g = state.loaded.graph
@@ -702,6 +762,33 @@ class MapServer:
             raise ServerTimeoutError(
                 f"the request took longer than {self.config.request_timeout_s:g} s", code="timeout"
             ) from None
+
+    async def _compute_in_process(self, procs: concurrent.futures.ProcessPoolExecutor, job: Any) -> bytes:
+        """Run a route job in a worker process, with the queue limit and the request timeout."""
+        from .routeworker import RemoteError, run_route_job
+
+        with self._pending_lock:
+            if self._pending >= self.config.pending_limit:
+                raise ServerBusyError(f"{self._pending} requests are queued; try again in a moment")
+            self._pending += 1
+
+        def count_out(_: concurrent.futures.Future[Any]) -> None:
+            with self._pending_lock:
+                self._pending -= 1
+
+        future = procs.submit(run_route_job, job)
+        future.add_done_callback(count_out)
+        try:
+            status, value = await asyncio.wait_for(asyncio.wrap_future(future), self.config.request_timeout_s)
+        except TimeoutError:
+            future.cancel()
+            raise ServerTimeoutError(
+                f"the request took longer than {self.config.request_timeout_s:g} s", code="timeout"
+            ) from None
+        if status == "ok":
+            return value  # type: ignore[no-any-return]
+        code, message, extra = value
+        raise RemoteError(code, message, extra)
 
     def _update_next_expiry(self) -> None:
         self._next_expiry = min((o.expires for o in self._active.values()), default=math.inf)
@@ -920,6 +1007,12 @@ class MapServer:
             head["id"] = request_id
         head.update(mode="route", map=state.loaded.graph.name, map_generation=state.generation)
         head["obstacles"] = len(state.placements)
+
+        if state.procs is not None:
+            from .routeworker import RouteJob
+
+            job_data = RouteJob(state.generation, dest, start, profile.name, when, max_snap, lang, head, *state.packed)
+            return await self._compute_in_process(state.procs, job_data)
 
         def job() -> bytes:
             route = state.router.route(

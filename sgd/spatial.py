@@ -49,7 +49,9 @@ class GridIndex:
         self.keys, self.starts = np.unique(sorted_keys, return_index=True)
         self.ends = np.append(self.starts[1:], n)
         # cell key → (start, end) into `order`: queries touch a few cells, a dict beats numpy calls
-        self._slices = dict(zip(self.keys.tolist(), zip(self.starts.tolist(), self.ends.tolist(), strict=True), strict=True))
+        self._slices = dict(
+            zip(self.keys.tolist(), zip(self.starts.tolist(), self.ends.tolist(), strict=True), strict=True)
+        )
 
     def within(self, px: float, py: float, r: float) -> NDArray[np.int64]:
         """Indices of the points within distance r of (px, py), nearest first."""

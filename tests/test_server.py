@@ -559,3 +559,20 @@ def test_a_client_that_never_reads_is_cut_off(make_server: MakeServer) -> None:
             assert other.health()["connections"] == 1  # the deaf one is gone
     finally:
         deaf.close()
+
+
+def test_worker_processes_answer_like_threads(make_server: MakeServer, park: Router) -> None:
+    """With route worker processes the answers are the same, obstacles and errors included."""
+    server = make_server(processes=2)
+    with MapClient("127.0.0.1", server.port) as robot:
+        route = robot.route(start=THESIS_START, address="Berliner Tor 21")
+        local = park.route("Berliner Tor 21", start="53.5537574,10.0240248", at=NOW).to_json()
+        assert route == json.loads(json.dumps(local))
+        obstacle = robot.report_obstacle(*_obstacle_on(route))
+        around = robot.route(start=THESIS_START, address="Berliner Tor 21")
+        assert not set(obstacle["blocked_nodes"]) & {w["node"] for w in around["waypoints"]}
+        with pytest.raises(AddressNotFoundError) as info:
+            robot.route(start=THESIS_START, address="Berliner Tor 2100")
+        assert info.value.candidates
+        assert server.call(server.server.reload) is True  # a new map generation gets new workers
+        assert robot.route(start=THESIS_START, address="Berliner Tor 21")["waypoints"] == around["waypoints"]
