@@ -130,3 +130,24 @@ def test_xml_users_are_parsed_safely(tmp_path: Path) -> None:
     )
     with pytest.raises(ProfileError, match="document type declarations"):
         load_profiles(path, base=builtin_profiles())
+
+
+def test_the_original_users_files(data_dir: Path) -> None:
+    """The thesis's and the prototype's real users files load on top of sgd's profiles."""
+    thesis = load_profiles(data_dir / "reference" / "reference_thesis_users.xml", base=builtin_profiles())
+    assert thesis.get("jung_und_fit").surface_factor("cobblestone") == 3.0
+    assert thesis.get("default").highway_factor("steps") == 1e6
+    prototype = load_profiles(data_dir / "reference" / "reference_prototype_users.xml", base=builtin_profiles())
+    default = prototype.get("default")
+    assert (default.right_keeping.a, default.right_keeping.b, default.right_keeping.c) == (0.2, 1.5, 0.1)
+    assert default.surface_factor("asphalt") == 0.8 and default.highway_factor("path") == 0.8
+    assert prototype.get("jung_und_fit").surface_factor("cobblestone") == 2.0
+
+
+def test_route_with_the_thesis_users_file(data_dir: Path, run_sgd) -> None:
+    result = run_sgd(
+        "route", "Berliner Tor 21", "--from", "53.5537574,10.0240248",
+        "--profiles", str(data_dir / "reference" / "reference_thesis_users.xml"), "--profile", "jung_und_fit",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert result.text.splitlines()[0] == "Route to Berliner Tor 21 (profile jung_und_fit)"
