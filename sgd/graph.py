@@ -502,21 +502,6 @@ def load_graph(source: PathLike) -> NavGraph:
     return graph
 
 
-def closure_windows(graph: NavGraph, at: float) -> NDArray[np.bool_]:
-    """Which of the graph's closures hold at time ``at`` (POSIX seconds)."""
-    return np.array([c.active(at) for c in graph.closures], dtype=bool)
-
-
-def string_code(names: list[str], value: str | None) -> int:
-    """The code of a string in a table, appending it when new (None/"" → the missing code)."""
-    text = value if value else _MISSING
-    try:
-        return names.index(text)
-    except ValueError:
-        names.append(text)
-        return len(names) - 1
-
-
 def isfinite_or_none(value: float) -> float | None:
     return None if value is None or not math.isfinite(value) else float(value)
 

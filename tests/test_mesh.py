@@ -263,3 +263,19 @@ def test_reference_files_are_read(data_dir: Path) -> None:
     prototype = read_nav(data_dir / "reference" / "reference_prototype_meshed.nav")
     counts = prototype.counts()
     assert (counts["nodes"], counts["lane"], counts["edges"]) == (5636, 3679, 26920)
+
+
+@pytest.mark.parametrize(("azimuth", "error_cm"), [(0.0, 2.0), (90.0, -21.7)])
+def test_distance_claims_of_the_docs(azimuth: float, error_cm: float) -> None:
+    """The README's figures: the thesis's formula is off by cm per 100 m here, the local frame by < 0.001 mm."""
+    from sgd.geo import LocalFrame
+    from sgd.mesh import thesis_formula_error
+
+    lat0, lon0 = 53.5556, 10.022
+    lon1, lat1, _ = GEOD.fwd(lon0, lat0, azimuth, 100.0)
+    geodesic, error = thesis_formula_error(lat0, lon0, lat1, lon1)
+    assert geodesic == pytest.approx(100.0, abs=1e-9)
+    assert error * 100 == pytest.approx(error_cm, abs=0.1)
+    frame = LocalFrame(lat0, lon0)
+    x, y = frame.to_xy([lat0, lat1], [lon0, lon1])
+    assert abs(math.hypot(x[1] - x[0], y[1] - y[0]) - geodesic) < 1e-6  # below 0.001 mm
