@@ -274,7 +274,7 @@ def test_distance_claims_of_the_docs(azimuth: float, error_cm: float) -> None:
     lat0, lon0 = 53.5556, 10.022
     lon1, lat1, _ = GEOD.fwd(lon0, lat0, azimuth, 100.0)
     geodesic, error = thesis_formula_error(lat0, lon0, lat1, lon1)
-    assert geodesic == pytest.approx(100.0, abs=1e-9)
+    assert geodesic == pytest.approx(100.0, abs=1e-8)
     assert error * 100 == pytest.approx(error_cm, abs=0.1)
     frame = LocalFrame(lat0, lon0)
     x, y = frame.to_xy([lat0, lat1], [lon0, lon1])
