@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from . import augment, drive, fetch, log, mesh, route, serve, validate
+from . import augment, calibrate, covariance, drive, fetch, log, mesh, route, serve, validate
 from .common import configure_logging
 
 app = typer.Typer(
@@ -26,8 +26,10 @@ app.command("validate")(validate.validate)
 app.command("augment")(augment.augment)
 app.command("mesh", no_args_is_help=True)(mesh.mesh)
 app.command("route", no_args_is_help=True)(route.route)
-app.add_typer(log.app, name="log")
 app.command("serve")(serve.serve)
+app.add_typer(log.app, name="log")
+app.command("calibrate-odom", no_args_is_help=True)(calibrate.calibrate_odom)
+app.command("fit-covariance", no_args_is_help=True)(covariance.fit_covariance)
 app.command("drive", no_args_is_help=True)(drive.drive)
 
 

@@ -87,6 +87,27 @@ class Closure:
         return cls(str(d.get("reason") or ""), d.get("from"), d.get("until"), str(d.get("id") or ""))
 
 
+@dataclass(frozen=True, eq=False)
+class GraphLists:
+    """Python-list copies of the arrays that per-element loops read (instructions, reports)."""
+
+    node_id: list[int]
+    lat: list[float]
+    lon: list[float]
+    x: list[float]
+    y: list[float]
+    anchor: list[int]
+    barrier: list[int]
+    curb: list[float]
+    crossing: list[int]
+    length: list[float]
+    side: list[int]
+    surface: list[int]
+    highway: list[int]
+    way_name: list[int]
+    edge_kind: list[int]
+
+
 def _f32(values: Any) -> NDArray[np.float32]:
     return np.ascontiguousarray(values, dtype=np.float32)
 
@@ -182,6 +203,25 @@ class NavGraph:
                 return j
         return -1
 
+    def lists(self) -> GraphLists:
+        """The arrays as Python lists (cached): element-wise loops over numpy are slow."""
+        cached = self.__dict__.get("_lists")
+        if cached is None:
+            cached = self.__dict__["_lists"] = GraphLists(
+                **{name: getattr(self, name).tolist() for name in GraphLists.__dataclass_fields__}
+            )
+        return cached  # type: ignore[no-any-return]
+
+    def centre_edge(self, u: int, v: int) -> int:
+        """The centreline edge u → v, or -1 (a dict lookup, cached per graph)."""
+        table = self.__dict__.get("_centre_edges")
+        if table is None:
+            centre = np.nonzero(self.edge_kind == EDGE_CENTRE)[0]
+            src = self.source()[centre].tolist()
+            dst = self.target[centre].tolist()
+            table = self.__dict__["_centre_edges"] = dict(zip(zip(src, dst, strict=True), centre.tolist(), strict=True))
+        return table.get((u, v), -1)  # type: ignore[no-any-return]
+
     def counts(self) -> dict[str, int]:
         kinds = np.bincount(self.kind, minlength=3)
         return {
@@ -197,7 +237,14 @@ class NavGraph:
         return {"centre": int(kinds[0]), "lane": int(kinds[1]), "link": int(kinds[2]), "ring": int(kinds[3])}
 
     def components(self, *, centre_only: bool = False) -> NDArray[np.int32]:
-        """Connected-component label per node (edges taken as undirected)."""
+        """Connected-component label per node (edges taken as undirected); cached."""
+        key = "_components_centre" if centre_only else "_components_all"
+        cached = self.__dict__.get(key)
+        if cached is None:
+            cached = self.__dict__[key] = self._components(centre_only)
+        return cached  # type: ignore[no-any-return]
+
+    def _components(self, centre_only: bool) -> NDArray[np.int32]:
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import connected_components
 
@@ -395,6 +442,8 @@ def save_graph(graph: NavGraph, target: PathLike) -> None:
         "meta": graph.meta,
     }
     arrays: dict[str, Any] = {name: getattr(graph, name) for name in _ARRAYS}
+    # stored so that loading needs no scipy (route start-up time)
+    arrays["component"] = graph.components()
     arrays["header"] = np.frombuffer(json.dumps(header, ensure_ascii=False).encode("utf-8"), dtype=np.uint8)
     with atomic_output(target) as out:
         np.savez(out, **arrays)
@@ -421,6 +470,7 @@ def load_graph(source: PathLike) -> NavGraph:
                 raise GraphFormatError(f"{path}: not an sgd graph (missing {', '.join(missing[:4])})")
             header = json.loads(bytes(npz["header"]).decode("utf-8"))
             arrays = {k: npz[k] for k in _ARRAYS}
+            component = npz["component"] if "component" in files else None
     except (OSError, ValueError, EOFError) as exc:
         if isinstance(exc, GraphFormatError):
             raise
@@ -447,22 +497,9 @@ def load_graph(source: PathLike) -> NavGraph:
     n, e = graph.n_nodes, graph.n_edges
     if graph.indptr.shape[0] != n + 1 or int(graph.indptr[-1]) != e:
         raise GraphFormatError(f"{path}: inconsistent graph arrays")
+    if component is not None and component.shape[0] == n:
+        graph.__dict__["_components_all"] = np.ascontiguousarray(component, dtype=np.int32)
     return graph
-
-
-def closure_windows(graph: NavGraph, at: float) -> NDArray[np.bool_]:
-    """Which of the graph's closures hold at time ``at`` (POSIX seconds)."""
-    return np.array([c.active(at) for c in graph.closures], dtype=bool)
-
-
-def string_code(names: list[str], value: str | None) -> int:
-    """The code of a string in a table, appending it when new (None/"" → the missing code)."""
-    text = value if value else _MISSING
-    try:
-        return names.index(text)
-    except ValueError:
-        names.append(text)
-        return len(names) - 1
 
 
 def isfinite_or_none(value: float) -> float | None:

@@ -5,7 +5,7 @@ start=…)`` accepts an address (``"Berliner Tor 21"``), ``"lat,lon"`` or a node
 either end, and returns a :class:`~sgd.route.Route`.
 
 - **Snapping (P-2).** The distance from a given position to the map is the distance to
-  the nearest point of any edge (a KD-tree over the nodes finds the candidates; no scan).
+  the nearest point of any edge (a grid index over the nodes finds the candidates; no scan).
   Farther than ``max_snap_m`` (default 5 m) → :class:`SnapError`, naming the distance.
   The route starts (ends) at the nearest node that can be left (entered).
 - **Search.** A* over directed edges with the costs of :mod:`sgd.costs`; the heuristic is
@@ -31,7 +31,7 @@ import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,9 +40,11 @@ from .costs import EdgeCosts, edge_costs
 from .errors import NotFoundError, ParameterError, SgdError
 from .graph import NavGraph
 from .profiles import Limits, Profile, ProfileSet, builtin_profiles
+from .spatial import GridIndex
 
 if TYPE_CHECKING:
     from .addresses import AddressBook
+    from .landmarks import Landmarks
     from .route import Route
 
 __all__ = [
@@ -63,6 +65,8 @@ except ImportError:  # pragma: no cover - only without a compiler at install tim
     _astar_c = None
     log.debug("sgd._astar is not built; using the pure-Python A*")
 
+#: Graphs with at least this many nodes route with ALT landmarks by default.
+LANDMARK_MIN_NODES = 50_000
 _LATLON = re.compile(r"^\s*([-+]?\d+(?:\.\d+)?)\s*[,; ]\s*([-+]?\d+(?:\.\d+)?)\s*$")
 
 
@@ -230,13 +234,18 @@ class Router:
     graph: NavGraph
     profiles: ProfileSet = field(default_factory=builtin_profiles)
     addresses: AddressBook | None = None
+    landmarks: int | None = None
 
     def __post_init__(self) -> None:
+        # ALT landmarks pay off on big graphs; on the park the plain heuristic is faster overall
+        if self.landmarks is None:
+            self.landmarks = 8 if self.graph.n_nodes >= LANDMARK_MIN_NODES else 0
+        self._landmarks: dict[tuple[str, int], Landmarks] = {}
         self._lock = threading.Lock()
         self._costs: dict[tuple[str, int, tuple[bool, ...]], EdgeCosts] = {}
         self._eligible: dict[tuple[int, bool], tuple[EdgeCosts, NDArray[np.bool_]]] = {}
         self._local = threading.local()
-        self._tree: Any = None
+        self._tree: GridIndex | None = None
         self._max_edge = float(self.graph.length.max()) if self.graph.n_edges else 0.0
         self._src = self.graph.source()
 
@@ -255,15 +264,29 @@ class Router:
                 cached = self._costs[key] = edge_costs(self.graph, profile, at=at)
         return cached
 
+    def landmarks_for(self, profile: Profile) -> Landmarks | None:
+        """The ALT landmarks of a profile (computed once, on costs without closures)."""
+        if not self.landmarks:
+            return None
+        key = (profile.name, id(profile))
+        with self._lock:
+            cached = self._landmarks.get(key)
+        if cached is None:
+            from .landmarks import landmarks_for
+
+            open_costs = edge_costs(self.graph, profile, at=0.0, closures=False)
+            cached = landmarks_for(self.graph, open_costs.cost, k=self.landmarks)
+            with self._lock:
+                self._landmarks[key] = cached
+        return cached
+
     # -- snapping ------------------------------------------------------------------------
 
-    def _kdtree(self) -> Any:
+    def _index(self) -> GridIndex:
         if self._tree is None:
-            from scipy.spatial import cKDTree
-
             with self._lock:
                 if self._tree is None:
-                    self._tree = cKDTree(np.column_stack([self.graph.x, self.graph.y]))
+                    self._tree = GridIndex(self.graph.x, self.graph.y)
         return self._tree
 
     def _xy(self, lat: float, lon: float) -> tuple[float, float]:
@@ -281,11 +304,13 @@ class Router:
 
     def _distance_xy(self, px: float, py: float) -> tuple[float, int]:
         g = self.graph
-        tree = self._kdtree()
-        d_node, nearest = tree.query([px, py])
+        index = self._index()
+        d_near, near = index.nearest(px, py)
+        d_node, nearest = float(d_near[0]), int(near[0])
+        # any edge closer than the nearest node has an end within half its length of the point
         radius = d_node + self._max_edge / 2.0 + 1e-6
-        candidates = np.asarray(tree.query_ball_point([px, py], radius), dtype=np.int64)
-        best = float(d_node)
+        candidates = index.within(px, py, radius)
+        best = d_node
         if candidates.size:
             starts = g.indptr[candidates]
             ends = g.indptr[candidates + 1]
@@ -365,21 +390,17 @@ class Router:
             raise NoRouteError(f"{role} {p.describe()}: no usable node near it (all blocked)", reason="blocked")
         # Other usable nodes within the snap distance are kept as fall-backs (nearest first): the
         # nearest node may lie on a small separate piece of the network (a path around a pitch).
-        tree = self._kdtree()
-        near = np.asarray(tree.query_ball_point([px, py], max_snap_m), dtype=np.int64)
-        near = near[eligible[near] & (near != nearest)]
-        order = np.argsort((g.x[near] - px) ** 2 + (g.y[near] - py) ** 2, kind="stable")
-        return Snap(p, (nearest, *near[order].tolist()), distance, p.describe())
+        around = [int(i) for i in self._index().within(px, py, max_snap_m) if eligible[i] and i != nearest]
+        return Snap(p, (nearest, *around), distance, p.describe())
 
     def _nearest_eligible(self, px: float, py: float, eligible: NDArray[np.bool_]) -> int | None:
-        tree = self._kdtree()
+        index = self._index()
         n = self.graph.n_nodes
         k = 8
         while True:
             k = min(k, n)
-            _dist, idx = tree.query([px, py], k=k)
-            idx = np.atleast_1d(idx)
-            ok = [int(i) for i in idx if i < n and eligible[i]]
+            _dist, idx = index.nearest(px, py, k=k)
+            ok = [int(i) for i in idx if eligible[i]]
             if ok:
                 return ok[0]
             if k >= n:
@@ -427,8 +448,12 @@ class Router:
         *,
         blocked_nodes: NDArray[np.uint8] | None = None,
         blocked_edges: NDArray[np.uint8] | None = None,
+        landmarks: Landmarks | None = None,
     ) -> tuple[float, int, list[int] | None]:
-        """(cost, index into targets, node path) of the cheapest route; (inf, -1, None) if none."""
+        """(cost, index into targets, node path) of the cheapest route; (inf, -1, None) if none.
+
+        ``landmarks`` must come from costs no larger than ``costs`` (see :mod:`sgd.landmarks`).
+        """
         g = self.graph
         if _astar_c is None:
             return astar_python(
@@ -451,6 +476,9 @@ class Router:
             ws.next_generation(),
             blocked_nodes,
             blocked_edges,
+            landmarks.from_l if landmarks is not None else None,
+            landmarks.to_l if landmarks is not None else None,
+            landmarks.k if landmarks is not None else 0,
         )
         return result
 
@@ -505,10 +533,7 @@ class Router:
         return Route.from_path(self.graph, costs, chosen, path, total, start_snap, dest_snap, at=when)
 
     def _labels(self) -> NDArray[np.int32]:
-        labels = self.__dict__.get("_components")
-        if labels is None:
-            labels = self.__dict__["_components"] = self.graph.components()
-        return labels  # type: ignore[no-any-return]
+        return self.graph.components()
 
     def _pick_ends(self, start: Snap, dest: Snap) -> tuple[int, list[int]]:
         """The start node and destination nodes to search between.

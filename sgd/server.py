@@ -103,6 +103,9 @@ class ServerConfig:
         The shared secret robots send as ``"token"``; required when ``host`` is not loopback.
     workers
         Threads for route searches (default: the number of cores).
+    processes
+        Worker processes for route searches (0: threads of this process). Routes are mostly
+        Python, which runs one thread at a time; processes use every core.
     max_connections, max_pending
         At most this many connections, and queued searches (default: ``max_connections``).
     max_line_bytes
@@ -122,6 +125,7 @@ class ServerConfig:
     port: int = 7070
     token: str | None = None
     workers: int = field(default_factory=lambda: os.cpu_count() or 1)
+    processes: int = 0
     max_connections: int = 256
     max_pending: int | None = None
     max_line_bytes: int = 65536
@@ -141,6 +145,8 @@ class ServerConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise ParameterError(f"{name}: must be a positive integer, got {value!r}")
+        if not isinstance(self.processes, int) or self.processes < 0:
+            raise ParameterError(f"processes: must be 0 or a positive integer, got {self.processes!r}")
         if self.max_pending is not None and self.max_pending < 1:
             raise ParameterError(f"max_pending: must be a positive integer, got {self.max_pending!r}")
         for name in (
@@ -190,8 +196,11 @@ def is_loopback(host: str) -> bool:
 def error_fields(exc: BaseException) -> tuple[str, str, dict[str, Any]]:
     """(code, message, extra fields) of the error answer for an exception."""
     from .addresses import AddressNotFoundError
+    from .routeworker import RemoteError
 
     message = str(exc)
+    if isinstance(exc, RemoteError):
+        return exc.code, message, exc.extra
     if isinstance(exc, ServerError):
         return exc.code, message, {}
     if isinstance(exc, UnknownObstacleError):
@@ -231,10 +240,18 @@ class _MapState:
     placements: dict[int, Placement]
     unplaced: dict[int, str]  # obstacle id → why it could not be placed on this map
     masks: tuple[NDArray[np.uint8] | None, NDArray[np.uint8] | None] = (None, None)
+    packed: tuple[bytes | None, bytes | None] = (None, None)  # the masks as sent to worker processes
+    procs: concurrent.futures.ProcessPoolExecutor | None = None
 
     def rebuild_masks(self) -> None:
         # fresh arrays, never changed in place: searches in flight keep the ones they took
-        self.masks = self.mapper.masks(self.placements.values())
+        self._set_masks(self.mapper.masks(self.placements.values()))
+
+    def _set_masks(self, masks: tuple[NDArray[np.uint8] | None, NDArray[np.uint8] | None]) -> None:
+        from .routeworker import pack_mask
+
+        self.masks = masks
+        self.packed = (pack_mask(masks[0]), pack_mask(masks[1]))
 
     def add(self, obstacle_id: int, placement: Placement) -> None:
         self.placements[obstacle_id] = placement
@@ -243,7 +260,7 @@ class _MapState:
         edges = np.zeros(self.router.graph.n_edges, dtype=np.uint8) if edges is None else edges.copy()
         nodes[list(placement.nodes)] = 1
         edges[list(placement.edges)] = 1
-        self.masks = (nodes, edges)
+        self._set_masks((nodes, edges))
 
     def place(self, obstacle: Obstacle) -> None:
         try:
@@ -364,14 +381,18 @@ def _when(request: dict[str, Any], now: float) -> float:
             parsed = None
         if parsed is None:
             raise BadRequestError(f"at: {value[:64]!r} is not an ISO 8601 time (e.g. 2026-12-13T08:00:00Z)")
+        if not 0 <= parsed < 253402300800:
+            raise BadRequestError(f"at: {value[:64]!r} is before 1970")
         return parsed
     number = _number(request, "at")
     assert number is not None
+    if not 0 <= number < 253402300800:  # 1970 … 9999: what a timestamp in an answer can show
+        raise BadRequestError(f"at: {number:g} is not a time between 1970 and 9999 (POSIX seconds)")
     return number
 
 
 class _Connection:
-    __slots__ = ("peer", "reader", "requests", "writer")
+    __slots__ = ("busy", "peer", "reader", "requests", "writer")
 
     def __init__(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         self.reader = reader
@@ -379,6 +400,7 @@ class _Connection:
         peer = writer.get_extra_info("peername")
         self.peer = f"{peer[0]}:{peer[1]}" if isinstance(peer, tuple) and len(peer) >= 2 else str(peer)
         self.requests = 0
+        self.busy = False  # handling a request (a shutdown lets it finish)
 
 
 class _Closed(Exception):
@@ -434,15 +456,18 @@ class MapServer:
         self._pool: concurrent.futures.ThreadPoolExecutor | None = None
         self._db_pool: concurrent.futures.ThreadPoolExecutor | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._connections: set[asyncio.Task[None]] = set()
+        self._connections: dict[asyncio.Task[None], _Connection] = {}
         self._pending = 0
+        self._pending_lock = threading.Lock()
         self._requests = 0
         self._started = 0.0
         self._reload_lock: asyncio.Lock | None = None
+        self._change_lock: asyncio.Lock | None = None  # one obstacle change (store + memory) at a time
         self._watch_task: asyncio.Task[None] | None = None
         self._last_reload_error: str | None = None
         self._map_stamp: tuple[int, int] | None = None
         self._loopback_only = is_loopback(self.config.host)
+        self._closing = False
 
     # -- life cycle ----------------------------------------------------------------------------
 
@@ -478,6 +503,7 @@ class MapServer:
         """
         self._loop = asyncio.get_running_loop()
         self._reload_lock = asyncio.Lock()
+        self._change_lock = asyncio.Lock()
         cfg = self.config
         self._db_pool = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="sgd-obstacles")
         self._pool = concurrent.futures.ThreadPoolExecutor(max_workers=cfg.workers, thread_name_prefix="sgd-route")
@@ -500,6 +526,7 @@ class MapServer:
                 list(self._active.values()),
                 self.clock(),
             )
+            self._state.procs = await asyncio.to_thread(self._start_processes, 1)
             try:
                 self._server = await asyncio.start_server(
                     self._on_connection, cfg.host, cfg.port, reuse_address=True, backlog=128
@@ -541,6 +568,11 @@ class MapServer:
             self._watch_task = None
         if self._server is not None:
             self._server.close()
+        # connections waiting for their next request go at once; those in a request may finish it
+        self._closing = True
+        for task, conn in list(self._connections.items()):
+            if not conn.busy:
+                task.cancel()
         tasks = list(self._connections)
         if tasks:
             _done, waiting = await asyncio.wait(tasks, timeout=grace_s)
@@ -553,7 +585,36 @@ class MapServer:
                 await asyncio.wait_for(self._server.wait_closed(), timeout=1.0)
         await self._shutdown_pools()
 
+    def _start_processes(self, generation: int) -> concurrent.futures.ProcessPoolExecutor | None:
+        """The route worker processes for one map generation (None when ``processes`` is 0)."""
+        count = self.config.processes
+        if count <= 0:
+            return None
+        import multiprocessing
+
+        from .routeworker import init_worker, warm_up
+
+        pool = concurrent.futures.ProcessPoolExecutor(
+            max_workers=count,
+            # spawn, not fork: this process has threads (event loop, pools) that fork would copy badly
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=init_worker,
+            initargs=(self.map_source, self.addresses, self.profile_paths, generation),
+        )
+        try:
+            for future in [pool.submit(warm_up) for _ in range(count)]:
+                future.result(timeout=120)
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        log.info("route worker processes: %d for map generation %d", count, generation)
+        return pool
+
     async def _shutdown_pools(self) -> None:
+        state = self._state
+        if state is not None and state.procs is not None:
+            state.procs.shutdown(wait=False, cancel_futures=True)
+            state.procs = None
         if self._store is not None and self._db_pool is not None:
             with contextlib.suppress(Exception):
                 await self._db(self._store.close)
@@ -619,7 +680,20 @@ class MapServer:
                 if obstacle.id not in state.placements and obstacle.id not in state.unplaced:
                     state.place(obstacle)
             state.rebuild_masks()
+            try:
+                state.procs = await asyncio.to_thread(self._start_processes, state.generation)
+            except Exception as exc:
+                self._last_reload_error = f"worker processes: {exc}"
+                log.error(
+                    "map reload (%s): worker processes failed; still serving generation %d: %s",
+                    reason,
+                    old.generation,
+                    exc,
+                )
+                return False
             self._state = state  # the swap: later requests see the new map, those in flight the old
+            if old.procs is not None:
+                old.procs.shutdown(wait=False)  # searches in flight on the old map finish first
             self._map_stamp = stamp
             self._last_reload_error = None
             g = state.loaded.graph
@@ -665,25 +739,56 @@ class MapServer:
     async def _compute(self, fn: Callable[[], bytes]) -> bytes:
         """Run a search in the pool, with the queue limit and the request timeout."""
         assert self._loop is not None and self._pool is not None
-        loop = self._loop
-        if self._pending >= self.config.pending_limit:
-            raise ServerBusyError(f"{self._pending} requests are queued; try again in a moment")
-        self._pending += 1
+        with self._pending_lock:
+            if self._pending >= self.config.pending_limit:
+                raise ServerBusyError(f"{self._pending} requests are queued; try again in a moment")
+            self._pending += 1
 
-        def finished(_: concurrent.futures.Future[bytes]) -> None:
-            loop.call_soon_threadsafe(self._finished)
+        def job() -> bytes:
+            # counts itself out in its own thread: one wake-up of the loop per request, not two
+            try:
+                return fn()
+            finally:
+                with self._pending_lock:
+                    self._pending -= 1
 
-        future = self._pool.submit(fn)
-        future.add_done_callback(finished)
+        future = self._pool.submit(job)
         try:
             return await asyncio.wait_for(asyncio.wrap_future(future), self.config.request_timeout_s)
         except TimeoutError:
+            if future.cancel():  # it never started, so it will not count itself out
+                with self._pending_lock:
+                    self._pending -= 1
             raise ServerTimeoutError(
                 f"the request took longer than {self.config.request_timeout_s:g} s", code="timeout"
             ) from None
 
-    def _finished(self) -> None:
-        self._pending -= 1
+    async def _compute_in_process(self, procs: concurrent.futures.ProcessPoolExecutor, job: Any) -> bytes:
+        """Run a route job in a worker process, with the queue limit and the request timeout."""
+        from .routeworker import RemoteError, run_route_job
+
+        with self._pending_lock:
+            if self._pending >= self.config.pending_limit:
+                raise ServerBusyError(f"{self._pending} requests are queued; try again in a moment")
+            self._pending += 1
+
+        def count_out(_: concurrent.futures.Future[Any]) -> None:
+            with self._pending_lock:
+                self._pending -= 1
+
+        future = procs.submit(run_route_job, job)
+        future.add_done_callback(count_out)
+        try:
+            status, value = await asyncio.wait_for(asyncio.wrap_future(future), self.config.request_timeout_s)
+        except TimeoutError:
+            future.cancel()
+            raise ServerTimeoutError(
+                f"the request took longer than {self.config.request_timeout_s:g} s", code="timeout"
+            ) from None
+        if status == "ok":
+            return value  # type: ignore[no-any-return]
+        code, message, extra = value
+        raise RemoteError(code, message, extra)
 
     def _update_next_expiry(self) -> None:
         self._next_expiry = min((o.expires for o in self._active.values()), default=math.inf)
@@ -730,7 +835,7 @@ class MapServer:
                 await asyncio.wait_for(writer.drain(), 1.0)
             await self._close_writer(writer)
             return
-        self._connections.add(task)
+        self._connections[task] = conn
         try:
             await self._serve(conn)
         except (ConnectionError, _Closed, asyncio.IncompleteReadError):
@@ -740,7 +845,7 @@ class MapServer:
         except Exception:
             log.exception("peer=%s: connection failed", conn.peer)
         finally:
-            self._connections.discard(task)
+            self._connections.pop(task, None)
             await self._close_writer(writer)
 
     async def _close_writer(self, writer: asyncio.StreamWriter) -> None:
@@ -763,7 +868,7 @@ class MapServer:
         skipping = False  # inside the rest of a too-long line
         deadline: float | None = None  # when the begun request must be complete
         loop = asyncio.get_running_loop()
-        while True:
+        while not self._closing:
             newline = buffer.find(b"\n")
             if newline >= 0:
                 line = bytes(buffer[:newline])
@@ -824,6 +929,13 @@ class MapServer:
     async def _handle_line(self, conn: _Connection, line: bytes) -> None:
         if not line.strip():
             return  # blank lines are keep-alives, not requests
+        conn.busy = True
+        try:
+            await self._handle_request(conn, line)
+        finally:
+            conn.busy = False
+
+    async def _handle_request(self, conn: _Connection, line: bytes) -> None:
         t0 = time.perf_counter()
         self._requests += 1
         conn.requests += 1
@@ -896,6 +1008,12 @@ class MapServer:
         head.update(mode="route", map=state.loaded.graph.name, map_generation=state.generation)
         head["obstacles"] = len(state.placements)
 
+        if state.procs is not None:
+            from .routeworker import RouteJob
+
+            job_data = RouteJob(state.generation, dest, start, profile.name, when, max_snap, lang, head, *state.packed)
+            return await self._compute_in_process(state.procs, job_data)
+
         def job() -> bytes:
             route = state.router.route(
                 dest,
@@ -932,22 +1050,27 @@ class MapServer:
         if len(self._active) >= self.config.max_obstacles:
             raise ServerBusyError(f"{len(self._active)} obstacles are active, the most this server keeps")
         placement = await self._compute_placement(state, position, next_point)
-        assert self._store is not None
-        try:
-            obstacle: Obstacle = await self._db(
-                self._store.add, position, next_point, kind=kind, lifetime_s=lifetime, reporter=reporter, note=note
-            )
-        except ParameterError as exc:
-            raise BadRequestError(str(exc)) from None
-        # committed; now make it visible before the robot hears so
-        self._active[obstacle.id] = obstacle
-        self._update_next_expiry()
-        current = self._current(float(self.clock()))
-        if current is state:
-            current.add(obstacle.id, placement)
-        else:  # the map was swapped while the report was written
-            current.place(obstacle)
-            current.rebuild_masks()
+        assert self._store is not None and self._change_lock is not None
+        # the store and the masks change together, one change at a time, so memory never keeps an
+        # obstacle the store calls cleared (whatever order the database thread finishes in)
+        async with self._change_lock:
+            try:
+                obstacle: Obstacle = await self._db(
+                    self._store.add, position, next_point, kind=kind, lifetime_s=lifetime, reporter=reporter, note=note
+                )
+            except ParameterError as exc:
+                raise BadRequestError(str(exc)) from None
+            # committed; now make it visible before the robot hears so
+            self._active[obstacle.id] = obstacle
+            current = self._state
+            assert current is not None
+            if current is state:
+                current.add(obstacle.id, placement)
+            else:  # the map was swapped while the report was written
+                current.place(obstacle)
+                current.rebuild_masks()
+            self._update_next_expiry()
+            current = self._current(float(self.clock()))  # a lifetime already over ends here
         return {"obstacle": self._obstacle_json(obstacle, current, now=float(self.clock()))}
 
     async def _compute_placement(
@@ -978,15 +1101,11 @@ class MapServer:
         return {"obstacles": [self._obstacle_json(o, state, now=now) for o in self._active.values()]}
 
     async def _clear(self, request: dict[str, Any]) -> dict[str, Any]:
-        now = float(self.clock())
-        self._current(now)
         everything = request.get("all")
         if everything is not None and not isinstance(everything, bool):
             raise BadRequestError("all: expected true or false")
-        ids: list[int] | None
-        if everything:
-            ids = None
-        else:
+        wanted: list[int] | None = None
+        if not everything:
             raw = request.get("ids", request.get("obstacle"))
             if raw is None:
                 raise BadRequestError('clear: give "obstacle": ID, "ids": [ID, …] or "all": true')
@@ -995,21 +1114,24 @@ class MapServer:
                 isinstance(i, int) and not isinstance(i, bool) for i in items
             ):
                 raise BadRequestError("ids: expected obstacle ids (integers)")
-            ids = sorted(set(items))
-            unknown = [i for i in ids if i not in self._active]
-            if unknown:
-                raise UnknownObstacleError(
-                    f"no active obstacle with id {', '.join(map(str, unknown))}; nothing cleared"
-                )
-        assert self._store is not None
-        cleared: list[int] = await self._db(self._store.clear, ids)
-        state = self._current(float(self.clock()))
-        for obstacle_id in cleared:
-            self._active.pop(obstacle_id, None)
-            state.placements.pop(obstacle_id, None)
-            state.unplaced.pop(obstacle_id, None)
-        state.rebuild_masks()
-        self._update_next_expiry()
+            wanted = sorted(set(items))
+        assert self._store is not None and self._change_lock is not None
+        async with self._change_lock:
+            self._current(float(self.clock()))
+            if wanted is not None:
+                unknown = [i for i in wanted if i not in self._active]
+                if unknown:
+                    raise UnknownObstacleError(
+                        f"no active obstacle with id {', '.join(map(str, unknown))}; nothing cleared"
+                    )
+            cleared: list[int] = await self._db(self._store.clear, wanted)
+            state = self._current(float(self.clock()))
+            for obstacle_id in cleared:
+                self._active.pop(obstacle_id, None)
+                state.placements.pop(obstacle_id, None)
+                state.unplaced.pop(obstacle_id, None)
+            state.rebuild_masks()
+            self._update_next_expiry()
         return {"cleared": cleared}
 
     def _info(self) -> dict[str, Any]:

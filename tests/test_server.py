@@ -476,3 +476,103 @@ def test_one_log_line_per_request(make_server: MakeServer, caplog: pytest.LogCap
     assert len(lines) == 3
     assert "id=7 mode=route outcome=ok ms=" in lines[0] and "bytes=" in lines[0]
     assert "mode=- outcome=bad_json" in lines[1] and "mode=health outcome=ok" in lines[2]
+
+
+def test_shutdown_closes_idle_connections_at_once(make_server: MakeServer) -> None:
+    server = make_server()
+    with LineClient(server.port) as robot:
+        assert robot.ask(b'{"mode": 5}')["ok"]
+        t0 = time.monotonic()
+        server.stop()  # a robot that keeps its connection open does not hold the shutdown up
+        assert time.monotonic() - t0 < 2.0
+        assert robot.closed_by_server()
+
+
+def test_reports_and_clears_at_once_leave_no_stale_block(make_server: MakeServer) -> None:
+    """Robots reporting while an operator clears: afterwards store, list and routes agree."""
+    server = make_server()
+    with MapClient("127.0.0.1", server.port) as probe:
+        before = probe.route(start=THESIS_START, address="Berliner Tor 21")
+    points = _obstacle_on(before, 0.3), _obstacle_on(before, 0.6)
+    failures: list[BaseException] = []
+
+    def robot(k: int) -> None:
+        try:
+            with LineClient(server.port) as c:
+                for i in range(30):
+                    if (i + k) % 3 == 0:
+                        assert c.ask({"mode": 3, "all": True})["ok"]
+                    else:
+                        position, next_point = points[(i + k) % 2]
+                        assert c.ask({"mode": 1, "start": list(position), "dest": list(next_point)})["ok"]
+        except BaseException as exc:  # pragma: no cover - reported below
+            failures.append(exc)
+
+    threads = [threading.Thread(target=robot, args=(k,)) for k in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert not failures
+    with MapClient("127.0.0.1", server.port) as probe:
+        listed = {o["id"] for o in probe.obstacles()}
+        blocked = probe.route(start=THESIS_START, address="Berliner Tor 21")["waypoints"] != before["waypoints"]
+        assert blocked == bool(listed)
+        probe.clear(all=True)
+        assert probe.obstacles() == []
+        assert probe.route(start=THESIS_START, address="Berliner Tor 21")["waypoints"] == before["waypoints"]
+
+
+class TickingClock(Clock):
+    """A clock that moves on by itself at every reading (time passing while a report is written)."""
+
+    def __call__(self) -> float:
+        self.now += 1.5
+        return self.now
+
+
+def test_an_obstacle_whose_lifetime_ends_while_it_is_written(tmp_path: Path) -> None:
+    server = MapServer(None, obstacles=tmp_path / "o.db", config=ServerConfig(port=0), clock=TickingClock())
+    with ServerThread(server) as thread, MapClient("127.0.0.1", thread.port) as robot:
+        before = robot.route(start=THESIS_START, address="Berliner Tor 21")
+        obstacle = robot.report_obstacle(*_obstacle_on(before), lifetime_s=1)
+        assert obstacle["lifetime_s"] == 1
+        # gone by the time anyone asks: neither listed nor blocking
+        assert robot.obstacles() == []
+        assert robot.route(start=THESIS_START, address="Berliner Tor 21")["waypoints"] == before["waypoints"]
+
+
+def test_a_client_that_never_reads_is_cut_off(make_server: MakeServer) -> None:
+    """Half-open: it pipelines requests and reads nothing; the server stops writing to it."""
+    server = make_server(write_timeout_s=0.5)
+    deaf = socket.create_connection(("127.0.0.1", server.port), timeout=20)
+    deaf.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    try:
+        deaf.sendall((THESIS_REQUEST + b"\n") * 300)  # ~7 MB of answers it will not read
+        with MapClient("127.0.0.1", server.port) as other:
+            t0 = time.monotonic()
+            assert other.route(start=THESIS_START, address="Berliner Tor 21")["to"]["label"] == "Berliner Tor 21"
+            assert time.monotonic() - t0 < 1.0
+            deadline = time.monotonic() + 10
+            while other.health()["connections"] > 1 and time.monotonic() < deadline:
+                time.sleep(0.1)
+            assert other.health()["connections"] == 1  # the deaf one is gone
+    finally:
+        deaf.close()
+
+
+def test_worker_processes_answer_like_threads(make_server: MakeServer, park: Router) -> None:
+    """With route worker processes the answers are the same, obstacles and errors included."""
+    server = make_server(processes=2)
+    with MapClient("127.0.0.1", server.port) as robot:
+        route = robot.route(start=THESIS_START, address="Berliner Tor 21")
+        local = park.route("Berliner Tor 21", start="53.5537574,10.0240248", at=NOW).to_json()
+        assert route == json.loads(json.dumps(local))
+        obstacle = robot.report_obstacle(*_obstacle_on(route))
+        around = robot.route(start=THESIS_START, address="Berliner Tor 21")
+        assert not set(obstacle["blocked_nodes"]) & {w["node"] for w in around["waypoints"]}
+        with pytest.raises(AddressNotFoundError) as info:
+            robot.route(start=THESIS_START, address="Berliner Tor 2100")
+        assert info.value.candidates
+        assert server.call(server.server.reload) is True  # a new map generation gets new workers
+        assert robot.route(start=THESIS_START, address="Berliner Tor 21")["waypoints"] == around["waypoints"]
