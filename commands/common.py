@@ -16,7 +16,9 @@ import io
 import json
 import logging
 import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -164,3 +166,16 @@ def configure_logging(verbosity: int) -> None:
     root.handlers[:] = [CliLogHandler()]
     root.setLevel(level)
     root.propagate = False
+
+
+def stop_on_signals() -> threading.Event:
+    """An event set by SIGINT/SIGTERM: long commands (a recording, a replay, a drive) end cleanly on it
+    — the wheels stop, the log is closed and indexed — instead of dying mid-write."""
+    stop = threading.Event()
+
+    def handler(signum: int, frame: object) -> None:
+        stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, handler)
+    return stop

@@ -3,29 +3,15 @@
 from __future__ import annotations
 
 import math
-import signal
-import threading
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import typer
 
-from .common import OutputOption, emit_bytes, emit_json, emit_text, message
+from .common import OutputOption, emit_bytes, emit_json, emit_text, message, stop_on_signals
 
 DriveFormat = Literal["text", "json"]
 TrackFormat = Literal["csv", "geojson"]
-
-
-def _stop_on_signals() -> threading.Event:
-    """SIGINT/SIGTERM stop the drive: the wheels stop, the log is closed."""
-    stop = threading.Event()
-
-    def handler(signum: int, frame: object) -> None:
-        stop.set()
-
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, handler)
-    return stop
 
 
 def drive(
@@ -82,6 +68,14 @@ def drive(
         float | None,
         typer.Option("--max-time", help="Stop after this many seconds (default: twice the walking time).", min=0),
     ] = None,
+    block_time: Annotated[
+        float,
+        typer.Option(
+            "--block-time",
+            help="Seconds a static obstacle must block the way before it is reported and the route re-planned.",
+            min=1.0,
+        ),
+    ] = 15.0,
     log: Annotated[
         Path | None, typer.Option("--log", help="Log everything to this sgd log.", metavar="OUT.mcap")
     ] = None,
@@ -104,7 +98,7 @@ def drive(
 
     Real robot: sgd drive --to "Berliner Tor 21" --gps /dev/ttyUSB0 --feather /dev/ttyACM0
     --touch /dev/ttyUSB1 --motor /dev/ttyACM1 --lidar 192.168.0.1:2112.
-    Simulator: sgd drive --sim --to "Berliner Tor 21" --from 53.5537574,10.0240248 --gnss rtk.
+    Simulator: sgd drive --sim --to "Stiftstraße 69" --from 53.5537574,10.0240248 --gnss rtk.
     Localisation only: sgd drive --localize-only drive.mcap -o track.csv.
     Announcements go to stderr; the summary (or the track) to stdout. Exit code 0 when the
     robot arrived, 3 when it stopped safely before the destination.
@@ -139,11 +133,14 @@ def drive(
         raise ParameterError("--speak: not with --fast (the drive runs faster than speech)")
 
     from sgd.drive.announce import Announcer, Speech
+    from sgd.drive.core import DriveConfig
     from sgd.drive.routes import open_routes
+
+    config = DriveConfig(block_time=block_time)
 
     routes = open_routes(server=server, map_path=str(map) if map is not None else None, token=token)
     announcer = Announcer(lambda a: message(f"sgd drive: {a.text}"), speech=Speech(enabled=speak))
-    stop = _stop_on_signals()
+    stop = stop_on_signals()
     writer = recorder = None
     if log is not None:
         from sgd.drive.record import DriveRecorder
@@ -178,6 +175,7 @@ def drive(
                     duration=max_time,
                     recorder=recorder,
                     announcer=announcer,
+                    config=config,
                 )
             else:
                 from sgd.drive.devices import run_simulated
@@ -193,6 +191,7 @@ def drive(
                     recorder=recorder,
                     stop=stop,
                     max_time=max_time,
+                    config=config,
                 )
         else:
             from sgd.drive.devices import run_devices
@@ -212,6 +211,7 @@ def drive(
                 recorder=recorder,
                 stop=stop,
                 max_time=max_time,
+                config=config,
             )
     finally:
         if writer is not None:

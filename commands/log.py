@@ -4,15 +4,13 @@ from __future__ import annotations
 
 import json
 import math
-import signal
 import sys
-import threading
 from pathlib import Path
 from typing import Annotated, Literal
 
 import typer
 
-from .common import OutputOption, emit_bytes, emit_json, emit_text, message, progress_reporter
+from .common import OutputOption, emit_bytes, emit_json, emit_text, message, progress_reporter, stop_on_signals
 
 app = typer.Typer(
     name="log",
@@ -23,18 +21,6 @@ app = typer.Typer(
 )
 
 LogArgument = Annotated[Path, typer.Argument(help="The log (.mcap).", metavar="LOG", show_default=False)]
-
-
-def _stop_on_signals() -> threading.Event:
-    """SIGINT/SIGTERM end a recording or a replay cleanly (the log is closed and indexed)."""
-    stop = threading.Event()
-
-    def handler(signum: int, frame: object) -> None:
-        stop.set()
-
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, handler)
-    return stop
 
 
 def _speed(text: str) -> float:
@@ -94,7 +80,7 @@ def record(
     from sgd.robotlog.record import PortSpec, parse_lidar_address, record_ports, record_simulation
 
     devices_given = any(v is not None for v in (gps, feather, touch, motor, lidar))
-    stop = _stop_on_signals()
+    stop = stop_on_signals()
     with progress_reporter() as progress:
         if sim:
             if devices_given:
@@ -188,21 +174,9 @@ def plot(
     ] = None,
 ) -> None:
     """Draw a log: GPS track on the map, IMU accelerations, odometry path vs GPS."""
-    import os
-    import tempfile
-
     from sgd.robotlog.plot import PLOT_KINDS, plot_log
 
-    # All or nothing: drawn beside the target, renamed into place.
-    out = Path(output)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=out.suffix, dir=out.parent if str(out.parent) else ".")
-    os.close(fd)
-    try:
-        panels = plot_log(log, tmp, kinds=kind or PLOT_KINDS, map_path=str(map_path) if map_path else None)
-        os.replace(tmp, out)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    panels = plot_log(log, output, kinds=kind or PLOT_KINDS, map_path=str(map_path) if map_path else None)
     message(f"sgd log plot: {output}: {', '.join(panels)}")
 
 
@@ -244,7 +218,7 @@ def replay(
     """
     from sgd.robotlog.replay import LogReplay
 
-    stop = _stop_on_signals()
+    stop = stop_on_signals()
     with LogReplay(log, speed=speed, loop=loop, lidar_port=lidar_port) as player:
         sys.stdout.write(json.dumps(player.ports.as_dict()) + "\n")
         sys.stdout.flush()

@@ -163,6 +163,12 @@ class ValidateConfig:
         (a track leaving the area) and are left out of the offset figures.
     reference_spacing_m
         Reference lines (not GPX points) are sampled every this many metres.
+    building_overlap_m
+        A highway that runs this far (m) inside a building's outline shrunk by
+        ``building_tolerance_m`` is a ``highway-in-building``.
+    building_tolerance_m
+        How far (m) a highway may cut into a building's outline without a finding: footways
+        along facades and paths to an entrance on the outline are drawn that close.
     as_of
         The time ages are measured at (default: now, UTC).
     """
@@ -174,6 +180,8 @@ class ValidateConfig:
     offset_limit_m: float = 5.0
     reference_match_m: float = 20.0
     reference_spacing_m: float = 1.0
+    building_overlap_m: float = 1.0
+    building_tolerance_m: float = 0.5
     as_of: datetime | None = None
 
     def __post_init__(self) -> None:
@@ -227,6 +235,33 @@ def _is_address(tags: dict[str, str]) -> bool:
     return "addr:housenumber" in tags or "addr:housename" in tags
 
 
+# A building's tags that say at which height it stands; a roof (a canopy, a carport) or a
+# building raised above the ground (building:min_level, min_height) leaves the way under it free.
+_BUILDING_KEYS = ("building", "layer", "location", "building:min_level", "min_height", "name")
+
+
+def _is_ground_building(tags: dict[str, str]) -> bool:
+    building = tags.get("building")
+    if building is None or building in ("no", "roof", "canopy", "carport", "construction"):
+        return False
+    if tags.get("location") in ("underground", "roof", "rooftop", "overground"):
+        return False
+    raised = parse_number(tags.get("building:min_level", "0")) or 0.0
+    floor = parse_number(tags.get("min_height", "0")) or 0.0
+    return raised <= 0 and floor <= 0
+
+
+def _passes_buildings(tags: dict[str, str]) -> bool:
+    """Whether a highway's tags say it is allowed inside or under a building."""
+    return (
+        tags.get("tunnel", "no") != "no"
+        or tags.get("covered", "no") != "no"
+        or tags.get("indoor", "no") != "no"
+        or tags.get("highway") in ("corridor", "elevator")
+        or "level" in tags
+    )
+
+
 class _Collector:
     """Keeps of a stream of elements only what validation needs, in compact arrays.
 
@@ -245,6 +280,8 @@ class _Collector:
         self.address_ways: list[_WayRec] = []
         self.address_relations: list[_RelRec] = []
         self.other_way_refs: dict[int, array[int]] = {}
+        # Closed building outlines at ground level: (way id, node ids, tags a check reads).
+        self.buildings: list[tuple[int, array[int], dict[str, str]]] = []
         self.not_walkable = 0
         self.counts = {"nodes": 0, "ways": 0, "relations": 0}
 
@@ -272,6 +309,10 @@ class _Collector:
                 (self.highways if "highway" in tags else self.address_ways).append(record)
             else:
                 self.other_way_refs[element.id] = array("q", element.nodes)
+            if _is_ground_building(tags) and len(element.nodes) >= 4 and element.nodes[0] == element.nodes[-1]:
+                self.buildings.append(
+                    (element.id, array("q", element.nodes), {k: tags[k] for k in _BUILDING_KEYS if k in tags})
+                )
         elif isinstance(element, Relation):
             self.counts["relations"] += 1
             if _is_address(element.tags):
@@ -717,6 +758,66 @@ class _Validator:
                     f"way {net.ways[k].id} passes node {int(net.node_id[node])} {int(counts[values == node][0])} times",
                 )
         return {"crossings": crossings, "self_intersections": self_hits}
+
+    def check_buildings(self) -> dict[str, FigureValue]:
+        """Highways running through buildings (JOSM's "Crossing building/highway").
+
+        A segment counts with its length inside the building's outline shrunk by
+        ``building_tolerance_m``; a way with at least ``building_overlap_m`` inside one
+        building, at the building's height (layer) and without passage tags, is a finding.
+        Routes on such a way lead into a wall.
+        """
+        import shapely
+
+        net, config = self.net, self.config
+        outlines: list[Any] = []
+        owners: list[tuple[int, dict[str, str]]] = []
+        for way_id, refs, tags in self.collected.buildings:
+            idx = net.lookup(np.frombuffer(refs, dtype=np.int64))
+            if (idx < 0).any():
+                continue
+            outlines.append(np.column_stack([net.x[idx], net.y[idx]]))
+            owners.append((way_id, tags))
+        if not outlines or not len(net.seg_a):
+            return {"highways_in_buildings": 0}
+        polygons = shapely.make_valid(shapely.polygons([shapely.linearrings(o) for o in outlines]))
+        cores = shapely.buffer(polygons, -config.building_tolerance_m)
+        seg_i, poly_j = shapely.STRtree(cores).query(self.segments, predicate="intersects")
+        exempt = np.array([_passes_buildings(w.tags) for w in net.ways], dtype=bool)
+        keep = ~exempt[net.seg_way[seg_i]]
+        seg_i, poly_j = seg_i[keep], poly_j[keep]
+        if not len(seg_i):
+            return {"highways_in_buildings": 0}
+        pieces = shapely.intersection(self.segments[seg_i], cores[poly_j])
+        inside = shapely.length(pieces)
+        totals: dict[tuple[int, int], float] = {}
+        where: dict[tuple[int, int], Any] = {}
+        for n in np.flatnonzero(inside > 0).tolist():
+            k, j = int(net.seg_way[seg_i[n]]), int(poly_j[n])
+            building_layer = _parse_int(owners[j][1].get("layer")) or 0
+            if _height_code(net.ways[k].tags)[0] != building_layer:
+                continue  # a bridge over it, a tunnel under it
+            totals[(k, j)] = totals.get((k, j), 0.0) + float(inside[n])
+            if (k, j) not in where or inside[n] > shapely.length(where[(k, j)]):
+                where[(k, j)] = pieces[n]
+        found = 0
+        for (k, j), metres in sorted(totals.items(), key=lambda item: (net.ways[item[0][0]].id, owners[item[0][1]][0])):
+            if metres < config.building_overlap_m:
+                continue
+            found += 1
+            self.flawed_ways.add(k)
+            way, (building_id, building_tags) = net.ways[k], owners[j]
+            point = shapely.centroid(where[(k, j)])
+            name = f" ({building_tags['name']!r})" if "name" in building_tags else ""
+            self.add(
+                "highway-in-building",
+                [f"way/{way.id}", f"way/{building_id}"],
+                net.latlon(float(shapely.get_x(point)), float(shapely.get_y(point))),
+                f"way {way.id} (highway={way.tags.get('highway')}) runs {metres:.1f} m inside building "
+                f"{building_id}{name} (building={building_tags.get('building')}) at its height, without "
+                "tunnel=building_passage, covered=* or indoor=*",
+            )
+        return {"highways_in_buildings": found}
 
     def _end_mask(self) -> NDArray[np.bool_]:
         """Nodes that end a navigation way and occur nowhere else in the network."""
@@ -1403,6 +1504,7 @@ def _run(collected: _Collector, *, source: str, reference: Reference | None, con
         v.check_duplicate_nodes,
         v.check_duplicate_segments,
         v.check_crossings,
+        v.check_buildings,
         v.check_unconnected_ends,
         v.check_components,
     ):

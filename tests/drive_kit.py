@@ -38,6 +38,14 @@ from .test_park_route import VALIDATION_POINTS
 #: Routes are planned for this time (no closure in the park is active then).
 PLAN_AT = 1_781_344_800.0  # 2026-06-13T10:00:00Z
 PAIRS = list(itertools.permutations(VALIDATION_POINTS, 2))
+#: ``SGD_DRIVE_FULL=1`` runs the whole acceptance: all 20 routes, 100 seeded runs per safety
+#: scenario (about 6 minutes on 2 cores). The default suite runs a balanced, seeded part of it
+#: — 10 routes (every point twice as start and twice as destination), 20 runs per scenario —
+#: so that the whole suite stays well under 10 minutes. The full figures are in the README.
+FULL = os.environ.get("SGD_DRIVE_FULL", "") == "1"
+_NAMES = list(VALIDATION_POINTS)
+L1_PAIRS = PAIRS if FULL else [(_NAMES[i], _NAMES[(i + k) % len(_NAMES)]) for k in (1, 2) for i in range(len(_NAMES))]
+SAFETY_SEEDS = range(100 if FULL else 20)
 LANE_Y = -0.75
 LANE_START = (-70.0, LANE_Y)
 LANE_DEST = (60.0, LANE_Y)

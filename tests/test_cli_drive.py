@@ -123,3 +123,27 @@ def test_a_route_the_battery_cannot_keep_20_percent_on_is_refused(run_sgd, tmp_p
     assert result.stderr.endswith("(at least 20 % must remain, S-1); not starting\n")
     assert "sgd drive: The battery is too low for this route. I will not start." in result.stderr
     assert result.stdout == b""
+
+
+def test_example_drive_script(tmp_path: Path, shell) -> None:
+    """examples/drive.sh as a user runs it (a short destination: the first 44 m of the route to Stiftstraße 69)."""
+    script = Path(__file__).parents[1] / "examples" / "drive.sh"
+    done = shell(f"bash {script} out 53.554131889,10.023721853")
+    assert done.returncode == 0, done.stderr
+    out = tmp_path / "out"
+    assert sorted(p.name for p in out.iterdir()) == [
+        "drive.mcap",
+        "drive.png",
+        "info.txt",
+        "summary.json",
+        "track.geojson",
+    ]
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    assert summary["state"] == "arrived" and summary["route_length_m"] == pytest.approx(43.7, abs=0.5)
+    assert summary["truth"]["position_rms_m"] < 0.7 * summary["truth"]["gps_rms_m"]  # fused beats the u-blox 6
+    assert "sgd drive: Route to 53.5541319,10.0237219: 44 metres, about 1 minute.\n" in done.stderr
+    track = json.loads((out / "track.geojson").read_text(encoding="utf-8"))
+    assert track["type"] == "FeatureCollection" and track["features"]
+    assert (out / "drive.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (out / "drive.png").stat().st_mode & 0o777 == (out / "drive.mcap").stat().st_mode & 0o777
+    assert "/drive/decision" in (out / "info.txt").read_text(encoding="utf-8")

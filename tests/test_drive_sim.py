@@ -2,6 +2,9 @@
 
 - L-1: the 20 validation routes with an RTK receiver; the u-blox 6 on the same routes.
 - S-1…S-5: 100 seeded runs per safety scenario on the hand-drawn lane (tests/drive_kit.py).
+
+By default a balanced part runs (10 routes, 20 runs per scenario); ``SGD_DRIVE_FULL=1`` runs
+all of it (see ``tests/drive_kit.py``).
 - Obstacles: a parked car reported to a real ``sgd serve`` and driven around.
 
 The batches run on both cores (``SGD_TEST_WORKERS``); the figures they give are in the README.
@@ -27,29 +30,31 @@ from .test_park_route import VALIDATION_POINTS
 # beside it lie on the facade): the robot cannot come nearer than the safety distance (S-2) —
 # the lidar sees the facade 1.0–1.3 m ahead when its rear axle is 1.9–2.3 m from the corner.
 FACADE_DESTINATIONS = {"Berliner Tor 21"}
-# The route U Berliner Tor exit → Berliner Tor 21 runs through a building: in the OSM data the
-# footway area 365376732 overlaps building 161288178 ('Bei der Hauptfeuerwache'). The robot
-# stops at the facade and, finding no other way in five attempts, stays stopped.
-THROUGH_A_BUILDING = {("U Berliner Tor exit", "Berliner Tor 21")}
+# The route U Berliner Tor exit → Berliner Tor 21 runs on a wall: in the OSM data the outline of
+# the footway area 365376732 shares 12 m with the outline of building 161288178 (nodes 353236472,
+# 253263117, 3693927700), so the way is drawn on the facade. The robot finds the wall in its way
+# (S-2), stops and, finding no other way in five re-plans, stays stopped.
+ON_A_WALL = {("U Berliner Tor exit", "Berliner Tor 21")}
 
 
 @pytest.fixture(scope="module")
 def rtk_drives() -> list[dict]:
-    return kit.batch(kit.drive_park, [(a, b, "rtk", 1) for a, b in kit.PAIRS])
+    return kit.batch(kit.drive_park, [(a, b, "rtk", 1) for a, b in kit.L1_PAIRS])
 
 
 def test_l1_the_twenty_validation_routes_with_rtk(rtk_drives: list[dict]) -> None:
-    assert len(rtk_drives) == 20
+    assert len(rtk_drives) == (20 if kit.FULL else 10)
+    assert {d["pair"][1] for d in rtk_drives} == set(VALIDATION_POINTS)
     for d in rtk_drives:
         _a, b = d["pair"]
-        if d["pair"] in THROUGH_A_BUILDING:
+        if d["pair"] in ON_A_WALL:
             # fails safe: stopped at the facade, never through it
             assert d["state"] == "stopped" and "re-plans" in d["detail"], d
             continue
         assert d["state"] == "arrived", d
         limit = 2.5 if b in FACADE_DESTINATIONS else 0.5
         assert d["destination_error"] <= limit, d
-    ct = np.concatenate([d["cross_track"] for d in rtk_drives if d["pair"] not in THROUGH_A_BUILDING])
+    ct = np.concatenate([d["cross_track"] for d in rtk_drives if d["pair"] not in ON_A_WALL])
     assert np.percentile(ct, 95) <= 0.30  # L-1, over every metre driven
     fused = np.concatenate([d["fused"] for d in rtk_drives])
     assert np.sqrt(np.mean(fused**2)) < 0.2
@@ -79,10 +84,10 @@ def _ublox_minute(pair: tuple[str, str]) -> dict:
     return {"state": res.state, "fused": res.fused_errors(), "gps": res.gps_errors()}
 
 
-# -- the safety batches (100 seeded runs each) -------------------------------------------------------
+# -- the safety batches (100 seeded runs each with SGD_DRIVE_FULL=1) ---------------------------------
 
 
-SEEDS = range(100)
+SEEDS = kit.SAFETY_SEEDS
 
 
 def test_s2_s5_a_parked_car_across_the_way() -> None:

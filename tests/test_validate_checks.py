@@ -49,7 +49,7 @@ def test_clean_base_has_no_findings() -> None:
 def test_every_check_has_a_test() -> None:
     tested = {
         "missing-node", "short-way", "duplicate-node", "duplicate-segment", "unconnected-end", "crossing-ways",
-        "self-intersection", "disconnected-component", "highway-value", "surface-value", "barrier-value",
+        "self-intersection", "highway-in-building", "disconnected-component", "highway-value", "surface-value", "barrier-value",
         "unparsable-number", "contradictory-tags", "custom-value", "missing-surface", "missing-width",
         "missing-incline", "unreachable-address", "invalid-date", "stale-way", "positional-offset",
     }  # fmt: skip
@@ -213,6 +213,64 @@ def test_crossing_with_shared_nodes_is_a_junction() -> None:
     junctions = ways(w1=([1, 12, 2, 3, 11, 4, 1], FOOT), w3=([9, 11, 12, 10], FOOT))
     report = validate_sketch(nodes=nodes(n9=(30, 60), n10=(30, -20), n11=(30, 40), n12=(30, 0)), ways=junctions)
     assert report.findings == ()
+
+
+# A building B (20 m × 20 m, nodes 20-23) on the spur's way east of node 2:
+#
+#   4 ------------- 3     21 ---- 22
+#   |               |     |   B   |         way 2: 2-5 runs 20 m through B (x 70…90)
+#   1 ------------- 2 ----+-------+--- 5    way 30: B's outline 20-21-22-23-20
+#                         20 ---- 23
+BUILDING_NODES = {"n20": (70, -10), "n21": (70, 10), "n22": (90, 10), "n23": (90, -10)}
+
+
+def _with_building(building: dict | None = None, spur: dict | None = None) -> object:
+    outline = ([20, 21, 22, 23, 20], building or {"building": "yes", "name": "Haus B"})
+    return validate_sketch(nodes=nodes(**BUILDING_NODES), ways=ways(w2=([2, 5], {**FOOT, **(spur or {})}), w30=outline))
+
+
+def test_a_highway_through_a_building() -> None:
+    (finding,) = only(_with_building(), "highway-in-building")
+    assert finding.ids == ("way/2", "way/30") and finding.severity == "warning"
+    assert finding.message == (
+        "way 2 (highway=footway) runs 19.0 m inside building 30 ('Haus B') (building=yes) at its height, "
+        "without tunnel=building_passage, covered=* or indoor=*"
+    )  # 20 m through it, less the 0.5 m tolerance at each wall
+    assert finding.lon == pytest.approx(10.02 + 80 / (111_320 * 0.5948), rel=1e-4)  # the middle of B
+
+
+@pytest.mark.parametrize(
+    "spur",
+    [
+        {"tunnel": "building_passage"},
+        {"covered": "yes"},
+        {"indoor": "yes"},
+        {"layer": "1", "bridge": "yes"},
+        {"level": "0"},
+    ],
+)
+def test_a_passage_through_a_building_is_no_finding(spur: dict) -> None:
+    assert not only(_with_building(spur=spur), "highway-in-building")
+
+
+@pytest.mark.parametrize(
+    "building",
+    [{"building": "roof"}, {"building": "yes", "building:min_level": "1"}, {"building": "yes", "layer": "1"},
+     {"building": "yes", "location": "underground"}],
+)  # fmt: skip
+def test_a_roof_or_a_raised_building_leaves_the_way_free(building: dict) -> None:
+    assert not only(_with_building(building=building), "highway-in-building")
+
+
+def test_a_path_along_a_facade_or_to_its_entrance_is_no_finding() -> None:
+    # the spur ends on B's west wall (an entrance at node 24), and a footway runs 0.4 m inside
+    # the south wall (drawn on the facade): both within the tolerance
+    extra = {**BUILDING_NODES, "n24": (70, 0), "n25": (70, -9.6), "n26": (90, -9.6)}
+    report = validate_sketch(
+        nodes=nodes(**extra),
+        ways=ways(w2=([2, 24], FOOT), w3=([25, 26], FOOT), w30=([20, 24, 21, 22, 23, 20], {"building": "yes"})),
+    )
+    assert not only(report, "highway-in-building")
 
 
 def test_self_intersection() -> None:

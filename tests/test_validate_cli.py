@@ -68,6 +68,7 @@ Logical consistency: sufficient (score 0.667)
 │ duplicate segments     │      0 │
 │ crossings              │      0 │
 │ self intersections     │      0 │
+│ highways in buildings  │      0 │
 │ unconnected ends       │      1 │
 │ components             │      2 │
 │ largest component ways │      2 │

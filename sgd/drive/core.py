@@ -679,7 +679,11 @@ class Drive:
         length = float(self.route.get("length_m") or 0.0)
         minutes = max(1, round(float(self.route.get("duration_s") or 0.0) / 60.0))
         to = (self.route.get("to") or {}).get("label") or self.dest
-        self.announcer.say(now, f"Route to {to}: {length:.0f} metres, about {minutes} minutes.", kind="drive")
+        self.announcer.say(
+            now,
+            f"Route to {to}: {length:.0f} metres, about {minutes} minute{'' if minutes == 1 else 's'}.",
+            kind="drive",
+        )
         self.announcer.update(now, 0.0, 0.0)
 
     def _speed_limit(self) -> float:

@@ -87,6 +87,11 @@ def summary_text(s: dict[str, Any]) -> str:
         lines.append(f"control loop: {s['cycles']} cycles, p99 compute {s['cycle_p99_ms']} ms")
     truth = s.get("truth")
     if truth:
-        parts = [f"{k.replace('_', ' ')} {v}" for k, v in truth.items() if v is not None]
+        # "destination_error_m": 0.33 → "destination error 0.33 m"
+        parts = [
+            f"{k.rsplit('_', 1)[0].replace('_', ' ')} {v} {k.rsplit('_', 1)[1]}"
+            for k, v in truth.items()
+            if v is not None
+        ]
         lines.append("simulator truth: " + ", ".join(parts))
     return "\n".join(lines) + "\n"

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, ParameterError
+from ..fileio import atomic_output
 from ..geo import LocalFrame
 from .mcapio import read_log
 from .odometry import integrate_wheels, wheel_track_from_log
@@ -220,6 +221,8 @@ def plot_log(
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    # All or nothing: drawn into a temporary file beside the target, renamed into place.
+    with atomic_output(out) as handle:
+        fig.savefig(handle, dpi=110, format=out.suffix.lower().lstrip("."))
     plt.close(fig)
     return panels

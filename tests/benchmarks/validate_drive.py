@@ -58,6 +58,56 @@ def drive(job: tuple[str, str, str, int]) -> dict:
         "sim_time": res.sim_time,
         "wall": res.wall_time,
         "cycle_p99": float(np.percentile(res.cycle_times, 99)),
+        **_body_clearance(np.asarray(tr.true_x), np.asarray(tr.true_y), np.asarray(tr.true_yaw)),
+    }
+
+
+def _body_clearance(x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> dict:
+    """The smallest distance (m) of the robot's true footprint to a wall, a tree or a bollard of the world.
+
+    The simulator has no collision physics: this says whether the robot would have touched
+    anything (0 = contact), and what: ``what`` names the nearest object and whether the lidar
+    can see it (objects lower than its scan plane it cannot). The footprint is the robot file's
+    rectangle (length, width, rear overhang behind the rear axle, which is the pose). The first
+    1.5 m are left out: a start on an entrance node stands on the building's outline.
+    """
+    import shapely
+
+    from sgd.robot import default_robot
+
+    robot = default_robot()
+    g = robot.geometry
+    world = kit.park_world()
+    moved = np.hypot(x - x[0], y - y[0])
+    after = np.flatnonzero(moved >= 1.5)
+    if not len(after):
+        return {"clearance": float("nan"), "what": "-", "contacts_s": 0.0}
+    keep = np.arange(after[0], len(x), 2)  # every other cycle: 5 cm at walking speed
+    x, y, yaw = x[keep], y[keep], yaw[keep]
+    c, s = np.cos(yaw), np.sin(yaw)
+    corners = []
+    for fx, fy in ((-g.rear_overhang, -g.width / 2), (g.length - g.rear_overhang, -g.width / 2),
+                   (g.length - g.rear_overhang, g.width / 2), (-g.rear_overhang, g.width / 2)):  # fmt: skip
+        corners.append(np.column_stack([x + fx * c - fy * s, y + fx * s + fy * c]))
+    bodies = shapely.polygons(np.stack([*corners, corners[0]], axis=1))
+    walls = shapely.linestrings(world.seg.reshape(-1, 2, 2))
+    discs = shapely.buffer(shapely.points(world.disc[:, :2]), world.disc[:, 2])
+    tree = shapely.STRtree(np.concatenate([walls, discs]))
+    (_, nearest), dist = tree.query_nearest(bodies, return_distance=True, all_matches=False)
+    k = int(np.argmin(dist))
+    j, n_walls = int(nearest[k]), len(walls)
+    lidar_z = g.lidar.z
+    if j < n_walls:
+        height = float(world.seg_height[j])
+        kind = "building" if world.seg_building[j] else f"way {int(world.seg_id[j])}"
+    else:
+        height = float(world.disc_height[j - n_walls])
+        kind = world.disc_kind[j - n_walls]
+    seen = "seen" if height > lidar_z else f"below the lidar's {lidar_z:.2f} m"
+    return {
+        "clearance": float(dist[k]),
+        "what": f"{kind}, {height:.2f} m high ({seen})",
+        "contacts_s": float(np.sum(dist <= 0.0) * 2 * 0.05),
     }
 
 
@@ -69,15 +119,17 @@ def report(runs: list[dict], model: str) -> str:
     lines = [
         f"#### {model}",
         "",
-        "| route | state | to destination m | cross-track p95 m | fused RMS m | raw GPS RMS m |",
-        "|---|---|---|---|---|---|",
+        "| route | state | to destination m | cross-track p95 m | fused RMS m | raw GPS RMS m | body clearance m | nearest object |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in runs:
         a, b = r["pair"]
         ct = r["cross_track"]
+        state = r["state"] if r["state"] == "arrived" else f"{r['state']}: {r['detail']}"
         lines.append(
-            f"| {a} → {b} | {r['state']} | {r['destination_error']:.2f} | "
-            f"{np.percentile(ct, 95) if ct.size else float('nan'):.2f} | {_rms(r['fused']):.2f} | {_rms(r['gps']):.2f} |"
+            f"| {a} → {b} | {state} | {r['destination_error']:.2f} | "
+            f"{np.percentile(ct, 95) if ct.size else float('nan'):.2f} | {_rms(r['fused']):.2f} | {_rms(r['gps']):.2f} "
+            f"| {r['clearance']:.2f} | {r['what'] if r['clearance'] < 0.1 else ''} |"
         )
     ct = np.concatenate([r["cross_track"] for r in runs])
     fused = np.concatenate([r["fused"] for r in runs])
@@ -87,7 +139,8 @@ def report(runs: list[dict], model: str) -> str:
         "",
         f"pooled: {arrived}/{len(runs)} arrived; cross-track p95 {np.percentile(ct, 95):.3f} m, "
         f"max {ct.max():.2f} m; fused RMS {_rms(fused):.3f} m vs raw GPS {_rms(raw):.3f} m "
-        f"({100 * (1 - _rms(fused) / _rms(raw)):.0f} % lower); simulated {sum(r['sim_time'] for r in runs):.0f} s",
+        f"({100 * (1 - _rms(fused) / _rms(raw)):.0f} % lower); smallest body clearance "
+        f"{min(r['clearance'] for r in runs):.2f} m, {sum(r['clearance'] <= 0 for r in runs)} drives touched something; simulated {sum(r['sim_time'] for r in runs):.0f} s",
         "",
     ]
     return "\n".join(lines)
