@@ -39,12 +39,21 @@ from .test_park_route import VALIDATION_POINTS
 PLAN_AT = 1_781_344_800.0  # 2026-06-13T10:00:00Z
 PAIRS = list(itertools.permutations(VALIDATION_POINTS, 2))
 #: ``SGD_DRIVE_FULL=1`` runs the whole acceptance: all 20 routes, 100 seeded runs per safety
-#: scenario (about 6 minutes on 2 cores). The default suite runs a balanced, seeded part of it
-#: — 10 routes (every point twice as start and twice as destination), 20 runs per scenario —
-#: so that the whole suite stays well under 10 minutes. The full figures are in the README.
+#: scenario (about 6 minutes on 2 cores). The default suite runs a balanced, seeded part of it —
+#: 5 routes driven to the end (every point once as start and once as destination), the first
+#: minute of 10 routes with the u-blox 6, 20 runs per safety scenario — so that the whole suite
+#: stays well under 10 minutes. The full figures are in the README.
 FULL = os.environ.get("SGD_DRIVE_FULL", "") == "1"
 _NAMES = list(VALIDATION_POINTS)
-L1_PAIRS = PAIRS if FULL else [(_NAMES[i], _NAMES[(i + k) % len(_NAMES)]) for k in (1, 2) for i in range(len(_NAMES))]
+
+
+def _pairs(steps: tuple[int, ...]) -> list[tuple[str, str]]:
+    """(point i, point i + step) for every point and step: each point is start and destination len(steps) times."""
+    return [(_NAMES[i], _NAMES[(i + k) % len(_NAMES)]) for k in steps for i in range(len(_NAMES))]
+
+
+L1_PAIRS = PAIRS if FULL else _pairs((2,))
+UBLOX_PAIRS = PAIRS if FULL else _pairs((1, 2))
 SAFETY_SEEDS = range(100 if FULL else 20)
 LANE_Y = -0.75
 LANE_START = (-70.0, LANE_Y)
@@ -118,19 +127,23 @@ def route_start(a: str, b: str) -> str:
     return f"{w['lat']:.8f},{w['lon']:.8f}"
 
 
-def drive_park(job: tuple[str, str, str, int]) -> dict[str, Any]:
-    """One validation route in the park with a receiver model; the figures the tests check."""
+def park_run(job: tuple[str, str, str, int]) -> Any:
+    """One validation route ``(start, destination, receiver model, seed)`` in the park, driven to its end."""
     from sgd.drive.headless import run_headless
     from sgd.sim import Scenario
     from sgd.sim.scenario import GnssConfig
 
     a, b, model, seed = job
     scenario = Scenario(seed=seed, gnss=GnssConfig(model=model))  # type: ignore[arg-type]
-    res = run_headless(
+    return run_headless(
         scenario, VALIDATION_POINTS[b], start=route_start(a, b), routes=park_routes(), world=park_world()
     )
+
+
+def park_figures(job: tuple[str, str, str, int], res: Any) -> dict[str, Any]:
+    """The figures of a :func:`park_run` the tests check."""
     return {
-        "pair": (a, b),
+        "pair": (job[0], job[1]),
         "state": res.state,
         "detail": res.drive.detail,
         "destination_error": res.destination_error(),
@@ -142,6 +155,11 @@ def drive_park(job: tuple[str, str, str, int]) -> dict[str, Any]:
         "cycle_p99": float(np.percentile(res.cycle_times, 99)),
         "lidar_held": float(np.mean([lv == 2 for lv in res.trace.level])),
     }
+
+
+def drive_park(job: tuple[str, str, str, int]) -> dict[str, Any]:
+    """One validation route in the park with a receiver model; the figures the tests check."""
+    return park_figures(job, park_run(job))
 
 
 # -- the lane ----------------------------------------------------------------------------------

@@ -3,8 +3,8 @@
 - L-1: the 20 validation routes with an RTK receiver; the u-blox 6 on the same routes.
 - S-1…S-5: 100 seeded runs per safety scenario on the hand-drawn lane (tests/drive_kit.py).
 
-By default a balanced part runs (10 routes, 20 runs per scenario); ``SGD_DRIVE_FULL=1`` runs
-all of it (see ``tests/drive_kit.py``).
+By default a balanced part runs (5 routes to the end, 10 u-blox minutes, 20 runs per scenario);
+``SGD_DRIVE_FULL=1`` runs all of it (see ``tests/drive_kit.py``).
 - Obstacles: a parked car reported to a real ``sgd serve`` and driven around.
 
 The batches run on both cores (``SGD_TEST_WORKERS``); the figures they give are in the README.
@@ -43,7 +43,7 @@ def rtk_drives() -> list[dict]:
 
 
 def test_l1_the_twenty_validation_routes_with_rtk(rtk_drives: list[dict]) -> None:
-    assert len(rtk_drives) == (20 if kit.FULL else 10)
+    assert len(rtk_drives) == (20 if kit.FULL else 5)
     assert {d["pair"][1] for d in rtk_drives} == set(VALIDATION_POINTS)
     for d in rtk_drives:
         _a, b = d["pair"]
@@ -62,8 +62,8 @@ def test_l1_the_twenty_validation_routes_with_rtk(rtk_drives: list[dict]) -> Non
 
 
 def test_ublox_drives_stay_safe_and_fuse_better_than_raw_gps() -> None:
-    """The u-blox 6 on the same 20 routes, 60 s each (the full drives: tests/benchmarks/validate_drive.py)."""
-    runs = kit.batch(_ublox_minute, kit.PAIRS)
+    """The u-blox 6 on the validation routes, 60 s each (the full drives: tests/benchmarks/validate_drive.py)."""
+    runs = kit.batch(_ublox_minute, kit.UBLOX_PAIRS)
     assert all(r["state"] in ("driving", "arrived", "stopped") for r in runs)
     fused = np.concatenate([r["fused"] for r in runs])
     raw = np.concatenate([r["gps"] for r in runs])

@@ -22,42 +22,21 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from tests import drive_kit as kit
-from tests.test_park_route import VALIDATION_POINTS
 
 
 def drive(job: tuple[str, str, str, int]) -> dict:
-    from sgd.drive.headless import run_headless
-    from sgd.sim import Scenario
-    from sgd.sim.scenario import GnssConfig
-
-    a, b, model, seed = job
-    res = run_headless(
-        Scenario(seed=seed, gnss=GnssConfig(model=model)),  # type: ignore[arg-type]
-        VALIDATION_POINTS[b],
-        start=kit.route_start(a, b),
-        routes=kit.park_routes(),
-        world=kit.park_world(),
-    )
+    """The tests' figures of one park drive, plus the tracks for the plots and the body clearance."""
+    res = kit.park_run(job)
     tr = res.trace
-    lat, lon = res.drive.frame.to_latlon(np.asarray(tr.est_x), np.asarray(tr.est_y))  # type: ignore[union-attr]
+    lat, lon = res.drive.frame.to_latlon(np.asarray(tr.est_x), np.asarray(tr.est_y))
     ex, ey = res.sim.frame.to_xy(lat, lon)
-    gps = np.asarray(tr.gps_errors)
     return {
-        "pair": (a, b),
-        "model": model,
-        "state": res.state,
-        "detail": res.drive.detail,
-        "destination_error": res.destination_error(),
-        "cross_track": res.cross_track(),
-        "fused": res.fused_errors(),
-        "gps": res.gps_errors(),
+        **kit.park_figures(job, res),
+        "model": job[2],
         "true_xy": np.column_stack([tr.true_x, tr.true_y]),
         "est_xy": np.column_stack([ex, ey]),
         "route_xy": [res.route_xy(k) for k in range(len(res.drive.routes_taken))],
-        "gps_t": gps[:, 0] if len(gps) else np.zeros(0),
-        "sim_time": res.sim_time,
         "wall": res.wall_time,
-        "cycle_p99": float(np.percentile(res.cycle_times, 99)),
         **_body_clearance(np.asarray(tr.true_x), np.asarray(tr.true_y), np.asarray(tr.true_yaw)),
     }
 
