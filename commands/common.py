@@ -47,6 +47,27 @@ InputArgument = Annotated[
     str,
     typer.Argument(help="Input file ('-' = stdin).", metavar="IN", show_default=False),
 ]
+# The map, its addresses and extra profiles mean the same on route, serve and drive.
+MapOption = Annotated[
+    Path | None,
+    typer.Option(
+        "--map",
+        help="A .npz graph, a .nav file or an augmented .osm (default: the embedded Lohmühlenpark).",
+        metavar="MAP",
+    ),
+]
+AddressesOption = Annotated[
+    Path | None,
+    typer.Option("--addresses", help="Address list (.adr or .json) to use instead of the map's.", metavar="FILE"),
+]
+ProfilesOption = Annotated[
+    list[Path] | None,
+    typer.Option(
+        "--profiles",
+        help="More profiles: a YAML file, a directory of them, or the thesis's users XML (repeatable).",
+        metavar="FILE|DIR",
+    ),
+]
 PlotOption = Annotated[
     Path | None,
     typer.Option("--plot", help="Also draw the result as a picture (.png or .svg).", metavar="OUT.png|OUT.svg"),

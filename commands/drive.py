@@ -8,7 +8,7 @@ from typing import Annotated, Any, Literal
 
 import typer
 
-from .common import OutputOption, emit_bytes, emit_json, emit_text, message, stop_on_signals
+from .common import MapOption, OutputOption, emit_bytes, emit_json, emit_text, message, stop_on_signals
 
 DriveFormat = Literal["text", "json"]
 TrackFormat = Literal["csv", "geojson"]
@@ -28,12 +28,7 @@ def drive(
         str | None,
         typer.Option("--server", help="Routes and obstacles from 'sgd serve' at HOST:PORT.", metavar="HOST:PORT"),
     ] = None,
-    map: Annotated[
-        Path | None,
-        typer.Option(
-            "--map", help="Route on this map (.npz, .nav, augmented .osm; default: the embedded park).", metavar="MAP"
-        ),
-    ] = None,
+    map: MapOption = None,
     token: Annotated[
         str | None, typer.Option("--token", envvar="SGD_TOKEN", help="The map server's token.", metavar="SECRET")
     ] = None,
@@ -149,6 +144,16 @@ def drive(
         meta = {"source": "sim" if sim else "devices", "destination": to, "robot": str(robot_file or "default")}
         writer = LogWriter(log, metadata=meta, overwrite=force)
         recorder = DriveRecorder(writer)
+    # What every runner takes alike: where routes come from, the robot, the user, the outputs.
+    common: dict[str, Any] = {
+        "routes": routes,
+        "robot": robot,
+        "start": start,
+        "profile": profile,
+        "announcer": announcer,
+        "recorder": recorder,
+        "config": config,
+    }
     try:
         if sim:
             from sgd.sim import Scenario, load_scenario
@@ -165,34 +170,11 @@ def drive(
             if fast:
                 from sgd.drive.headless import run_headless
 
-                result: Any = run_headless(
-                    spec,
-                    to,
-                    routes=routes,
-                    start=start,
-                    robot=robot,
-                    profile=profile,
-                    duration=max_time,
-                    recorder=recorder,
-                    announcer=announcer,
-                    config=config,
-                )
+                result: Any = run_headless(spec, to, duration=max_time, **common)
             else:
                 from sgd.drive.devices import run_simulated
 
-                result = run_simulated(
-                    spec,
-                    dest=to,
-                    routes=routes,
-                    robot=robot,
-                    start=start,
-                    profile=profile,
-                    announcer=announcer,
-                    recorder=recorder,
-                    stop=stop,
-                    max_time=max_time,
-                    config=config,
-                )
+                result = run_simulated(spec, dest=to, stop=stop, max_time=max_time, **common)
         else:
             from sgd.drive.devices import run_devices
             from sgd.robotlog.record import PortSpec, parse_lidar_address
@@ -200,19 +182,7 @@ def drive(
             ports = PortSpec(
                 gps=gps, feather=feather, touch=touch, motor=motor, lidar=parse_lidar_address(lidar) if lidar else None
             )
-            result = run_devices(
-                ports,
-                dest=to,
-                routes=routes,
-                robot=robot,
-                start=start,
-                profile=profile,
-                announcer=announcer,
-                recorder=recorder,
-                stop=stop,
-                max_time=max_time,
-                config=config,
-            )
+            result = run_devices(ports, dest=to, stop=stop, max_time=max_time, **common)
     finally:
         if writer is not None:
             writer.close()

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Annotated, Literal
 
 import typer
 
-from .common import OutputOption, PlotOption, emit_json, emit_text
+from .common import AddressesOption, MapOption, OutputOption, PlotOption, ProfilesOption, emit_json, emit_text
 
 RouteFormat = Literal["text", "json", "geojson", "gpx"]
 
@@ -24,27 +23,10 @@ def route(
     start: Annotated[
         str | None, typer.Option("--from", help="Start: lat,lon, a node id or an address.", metavar="START")
     ] = None,
-    map: Annotated[
-        Path | None,
-        typer.Option(
-            "--map",
-            help="A .npz graph, a .nav file or an augmented .osm (default: the embedded Lohmühlenpark).",
-            metavar="MAP",
-        ),
-    ] = None,
-    addresses: Annotated[
-        Path | None,
-        typer.Option("--addresses", help="Address list (.adr or .json) to use instead of the map's.", metavar="FILE"),
-    ] = None,
+    map: MapOption = None,
+    addresses: AddressesOption = None,
     profile: Annotated[str, typer.Option("--profile", help="The user profile.", metavar="NAME")] = "default",
-    profiles: Annotated[
-        list[Path] | None,
-        typer.Option(
-            "--profiles",
-            help="More profiles: a YAML file, a directory of them, or the thesis's users XML (repeatable).",
-            metavar="FILE|DIR",
-        ),
-    ] = None,
+    profiles: ProfilesOption = None,
     list_profiles: Annotated[bool, typer.Option("--list-profiles", help="List the profiles and exit.")] = False,
     format: Annotated[RouteFormat, typer.Option("--format", help="text, json, geojson or gpx.")] = "text",
     lang: Annotated[Literal["en", "de"], typer.Option("--lang", help="Language of the instructions.")] = "en",

@@ -10,6 +10,8 @@ from typing import Annotated
 
 import typer
 
+from .common import AddressesOption, MapOption, ProfilesOption
+
 
 class _ServerLogFormatter(logging.Formatter):
     def __init__(self) -> None:
@@ -29,26 +31,9 @@ def _configure_server_log() -> None:
 
 
 def serve(
-    map: Annotated[
-        Path | None,
-        typer.Option(
-            "--map",
-            help="A .npz graph, a .nav file or an augmented .osm (default: the embedded Lohmühlenpark).",
-            metavar="MAP",
-        ),
-    ] = None,
-    addresses: Annotated[
-        Path | None,
-        typer.Option("--addresses", help="Address list (.adr or .json) to use instead of the map's.", metavar="FILE"),
-    ] = None,
-    profiles: Annotated[
-        list[Path] | None,
-        typer.Option(
-            "--profiles",
-            help="More profiles: a YAML file, a directory of them, or the thesis's users XML (repeatable).",
-            metavar="FILE|DIR",
-        ),
-    ] = None,
+    map: MapOption = None,
+    addresses: AddressesOption = None,
+    profiles: ProfilesOption = None,
     host: Annotated[
         str, typer.Option("--host", help="Address to listen on; anything but loopback needs --token.")
     ] = "127.0.0.1",
