@@ -29,6 +29,14 @@ def drive(
         typer.Option("--server", help="Routes and obstacles from 'sgd serve' at HOST:PORT.", metavar="HOST:PORT"),
     ] = None,
     map: MapOption = None,
+    hazards: Annotated[
+        Path | None,
+        typer.Option(
+            "--hazards",
+            help="OSM file of the area: its barriers lower than the lidar's scan plane (default: the map's, if OSM).",
+            metavar="AREA.osm",
+        ),
+    ] = None,
     token: Annotated[
         str | None, typer.Option("--token", envvar="SGD_TOKEN", help="The map server's token.", metavar="SECRET")
     ] = None,
@@ -133,7 +141,13 @@ def drive(
 
     config = DriveConfig(block_time=block_time)
 
-    routes = open_routes(server=server, map_path=str(map) if map is not None else None, token=token)
+    routes = open_routes(
+        server=server,
+        map_path=str(map) if map is not None else None,
+        token=token,
+        hazards=str(hazards) if hazards is not None else None,
+        scan_height=robot.geometry.lidar.z,
+    )
     announcer = Announcer(lambda a: message(f"sgd drive: {a.text}"), speech=Speech(enabled=speak))
     stop = stop_on_signals()
     writer = recorder = None

@@ -8,12 +8,15 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping
+from types import MappingProxyType
 
 __all__ = [
     "ADDRESS_KEYS",
     "ALLOWED_BARRIER",
     "ALLOWED_HIGHWAY",
     "ALLOWED_SURFACE",
+    "BARRIER_HEIGHTS",
     "NODE_ATTRIBUTES",
     "WAY_ATTRIBUTES",
     "format_number",
@@ -29,6 +32,22 @@ ALLOWED_HIGHWAY: tuple[str, ...] = ("footway", "service", "living_street", "resi
 ALLOWED_SURFACE: tuple[str, ...] = ("asphalt", "paving_stones", "compacted", "gravel", "cobblestone", "sand")
 #: SPEC §5: obstacles at a node.
 ALLOWED_BARRIER: tuple[str, ...] = ("bollard", "lift_gate", "tree")
+
+#: Usual heights (m) of linear barriers without a ``height`` tag (the simulator's walls, the drive's
+#: low barriers); kinds not listed (``kerb``, ``gate`` …) are not modelled as walls.
+BARRIER_HEIGHTS: Mapping[str, float] = MappingProxyType(
+    {
+        "wall": 1.5,
+        "fence": 1.2,
+        "hedge": 1.0,
+        "retaining_wall": 0.8,
+        "city_wall": 3.0,
+        "guard_rail": 0.75,
+        "handrail": 1.0,
+        "railing": 1.0,
+        "jersey_barrier": 0.8,
+    }
+)
 #: The attributes every walkable way carries after augment, in .nav order.
 WAY_ATTRIBUTES: tuple[str, ...] = ("highway", "surface", "width", "slope", "hazard")
 #: Node attributes the .nav file knows.

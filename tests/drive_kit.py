@@ -106,11 +106,20 @@ def _park_router() -> Any:
     return Router(loaded.graph, addresses=loaded.addresses)
 
 
+@cache
+def park_barriers() -> list[Any]:
+    """The park's barriers lower than the lidar's scan plane (safety level 3)."""
+    from sgd.drive.hazards import load_low_barriers
+    from sgd.robot import default_robot
+
+    return load_low_barriers(None, scan_height=default_robot().geometry.lidar.z)
+
+
 def park_routes() -> Any:
     """The park as a route source: a fresh one per drive (its obstacle reports are its own)."""
     from sgd.drive.routes import LocalRoutes
 
-    return LocalRoutes(_park_router(), at=PLAN_AT)
+    return LocalRoutes(_park_router(), at=PLAN_AT, low_barriers=park_barriers())
 
 
 @cache

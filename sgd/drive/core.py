@@ -55,6 +55,7 @@ from .announce import Announcement, Announcer
 from .battery import BatteryMonitor, BatteryRefusedError, TripCheck, check_trip, route_energy_wh
 from .ekf import Estimate, FilterConfig, Localizer
 from .follow import FollowCommand, FollowerConfig, PathFollower
+from .hazards import HazardConfig, LowBarrier, MapHazardLayer
 from .measure import HAMBURG_DECLINATION_DEG, MeasurementConverter
 from .routes import RouteSource
 from .safety import (
@@ -140,6 +141,11 @@ class DriveConfig:
         (estimation noise) before the drive stops for the battery.
     declination_deg
         Magnetic declination added to the IMU's heading.
+    hazards
+        The room level 3 keeps from the map's barriers lower than the lidar's scan plane.
+    hazard_wait
+        Seconds level 3 may hold the robot (waiting for the position to become certain enough)
+        before the drive stops.
     """
 
     control_rate: float = 20.0
@@ -156,10 +162,13 @@ class DriveConfig:
     check_battery: bool = True
     battery_tolerance: float = 0.01
     declination_deg: float = HAMBURG_DECLINATION_DEG
+    hazards: HazardConfig = field(default_factory=HazardConfig)
+    hazard_wait: float = 20.0
 
     def __post_init__(self) -> None:
         for name in (
             "control_rate",
+            "hazard_wait",
             "block_time",
             "dynamic_motion",
             "start_timeout",
@@ -201,6 +210,12 @@ class DriveStatus:
             "soc_at_end": None if self.soc_at_end is None else round(self.soc_at_end, 4),
             "replans": self.replans,
         }
+
+
+def _position_sigma(est: Estimate) -> float:
+    """m: the larger semi-axis of the position's 1-σ ellipse."""
+    a, b, d = est.cov[0][0], est.cov[0][1], est.cov[1][1]
+    return math.sqrt(max(0.5 * (a + d) + math.sqrt(0.25 * (a - d) ** 2 + b * b), 0.0))
 
 
 def wheel_values(robot: Robot, v: float, yaw_rate: float) -> tuple[float, float]:
@@ -272,6 +287,11 @@ class Drive:
         self.user = UserDistanceLayer(cfg.safety)
         self.lidar = LidarLayer(robot, cfg.safety)
         self.inputs = FollowerLayer(cfg.safety, gps=True)
+        # the map's low barriers (the route source knows them; none from a map without them)
+        self._barriers: list[LowBarrier] = list(getattr(routes, "low_barriers", ()) or ())
+        self.hazards = MapHazardLayer(g, cfg.hazards, max_accel=robot.limits.max_accel)
+        self._hazard_since: float | None = None
+        self._hazard_last = -math.inf
         self.manager = SubsumptionManager()
         self.battery = BatteryMonitor(robot.battery)
         self.state: State = "starting"
@@ -334,6 +354,7 @@ class Drive:
         self.frame = LocalFrame(lat, lon)
         self.converter = MeasurementConverter(self.frame, self.robot, declination_deg=self.config.declination_deg)
         self.localizer = Localizer(self.filter_config, prior=(0.0, 0.0, self.config.prior_variance) if prior else None)
+        self.hazards.set_map(self._barriers, self.frame)
 
     # -- input (any thread) -----------------------------------------------------------------------
 
@@ -472,10 +493,14 @@ class Drive:
                 # a new scan (at most 5 a second: the offset moves slowly anyway): how to pass what is near the path
                 self._scans_seen = self.lidar.scans
                 self._kept_clear_at = now
-                pts = self.lidar.points(self.config.follower.offset_window + 1.5)
+                reach = self.config.follower.offset_window + 1.5
+                pts = self.lidar.points(reach)
                 c, s = math.cos(est.yaw), math.sin(est.yaw)
                 world = np.column_stack([est.x + pts[:, 0] * c - pts[:, 1] * s, est.y + pts[:, 0] * s + pts[:, 1] * c])
-                self.follower.keep_clear(world)
+                # and the low barriers of the map, with the room level 3 will ask for
+                low, room = self.hazards.points(est.x, est.y, reach, sigma=_position_sigma(est))
+                extra = np.concatenate([np.zeros(len(world)), np.full(len(low), room)])
+                self.follower.keep_clear(np.vstack([world, low]), extra=extra)
             self.lidar.set_path(self._path_ahead(est))
             follow = self._steer_clear(self.follower.command(est.x, est.y, est.yaw, dt=dt))
             self.last_follow = follow
@@ -488,6 +513,7 @@ class Drive:
             else:
                 self.announcer.update(now, follow.progress, max(est.v, 0.0))
                 self._watch_blockage(now, est, follow, decision)
+                self._watch_hazards(now, decision)
                 self._watch_battery(now, est, follow, dt)
             if self.state == "driving" and not decision.stopped:
                 right, left = wheel_values(self.robot, decision.v, decision.yaw_rate)
@@ -636,7 +662,43 @@ class Drive:
             ),
             self.inputs.verdict(now),
         ]
+        est = self.estimate
+        if est is not None:
+            verdicts.append(
+                self.hazards.verdict(
+                    est.x,
+                    est.y,
+                    est.yaw,
+                    sigma=_position_sigma(est),
+                    curvature=follow.curvature,
+                    v=follow.v,
+                    rotating=follow.rotating,
+                )
+            )
         return self.manager.arbitrate(verdicts, follow.v, follow.yaw_rate, rotating=follow.rotating)
+
+    def _watch_hazards(self, now: float, decision: Decision) -> None:
+        """Stop the drive when level 3 has held the robot for ``hazard_wait`` seconds.
+
+        Level 3 holds the robot beside a low barrier while its position is too uncertain to
+        pass it; the GPS may get better (the uncertainty shrinks), so it waits first. Such a
+        stop is never reported to the map server: the barrier is on the map.
+        """
+        if not (decision.stopped and decision.active_level == 3):
+            # a moment's creep between holds (the uncertainty breathing around the limit) is no way past
+            if self._hazard_since is not None and now - self._hazard_last > 3.0:
+                self._hazard_since = None
+            return
+        self._hazard_last = now
+        if self._hazard_since is None:
+            self._hazard_since = now
+            self.announcer.say(now, "A low obstacle is near and my position is uncertain. Waiting.", kind="drive")
+            return
+        if now - self._hazard_since >= self.config.hazard_wait:
+            self.announcer.say(
+                now, "I cannot pass the low obstacle safely: my position is too uncertain. Stopping here.", kind="drive"
+            )
+            self._end("stopped", f"low obstacle: {decision.reason}", now)
 
     # -- starting ---------------------------------------------------------------------------------
 

@@ -282,8 +282,11 @@ class PathFollower:
             out += offset * self._normal[k]
         return out
 
-    def keep_clear(self, points: NDArray[np.float64]) -> float:
+    def keep_clear(self, points: NDArray[np.float64], *, extra: NDArray[np.float64] | None = None) -> float:
         """Choose the sideways offset that passes the objects at ``points`` (n × 2, map frame).
+
+        ``extra`` (n): more room to keep from each point than ``offset_clearance`` (the map's
+        low barriers, which the lidar cannot see: level 3's room).
 
         The points (the lidar's, within a few metres) are put in path coordinates — distance
         along the path and offset from it — and of the offsets within ``max_offset`` that keep
@@ -313,7 +316,9 @@ class PathFollower:
         # only points that can matter: near the window's stretch of path
         centre = nodes[len(nodes) // 2]
         reach = 0.5 * float(self.cum[idx[-1]] - self.cum[idx[0]]) + cfg.max_offset + cfg.offset_clearance
-        points = points[np.hypot(points[:, 0] - centre[0], points[:, 1] - centre[1]) <= reach]
+        extra = np.zeros(len(points)) if extra is None else np.asarray(extra, dtype=float)
+        within = np.hypot(points[:, 0] - centre[0], points[:, 1] - centre[1]) <= reach + extra
+        points, extra = points[within], extra[within]
         if len(points) == 0:
             self.offset_target = 0.0
             return 0.0
@@ -326,14 +331,16 @@ class PathFollower:
         along = cum0[j] + t[rows, j]
         cross = d[j, 0] * rel[rows, j, 1] - d[j, 1] * rel[rows, j, 0]
         near = (
-            (along >= s0) & (along <= s0 + cfg.offset_window) & (np.abs(cross) <= cfg.max_offset + cfg.offset_clearance)
+            (along >= s0)
+            & (along <= s0 + cfg.offset_window)
+            & (np.abs(cross) <= cfg.max_offset + cfg.offset_clearance + extra)
         )
         if not near.any():
             self.offset_target = 0.0
             return 0.0
-        c = cross[near]
+        c, more = cross[near], extra[near]
         candidates = np.linspace(-cfg.max_offset, cfg.max_offset, round(2 * cfg.max_offset / 0.05) + 1)
-        room = np.abs(c[None, :] - candidates[:, None]).min(axis=1)
+        room = (np.abs(c[None, :] - candidates[:, None]) - more[None, :]).min(axis=1)
         ok = room >= cfg.offset_clearance
         cost = np.abs(candidates) + 0.5 * np.abs(candidates - self.offset_target)
         if ok.any():

@@ -15,10 +15,13 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Sequence
+from pathlib import Path
 from typing import Any, Protocol
 
 from ..errors import ParameterError
 from ..routing import Place, Router, parse_place
+from .hazards import LowBarrier
 
 __all__ = ["LocalRoutes", "RouteSource", "ServerRoutes", "destination_of", "open_routes"]
 
@@ -55,11 +58,21 @@ class LocalRoutes:
         The map's router (profiles, addresses).
     at
         The time routes are planned for (closures); default: now, at each request.
+    low_barriers
+        The map's barriers lower than the lidar's scan plane (:mod:`sgd.drive.hazards`).
     """
 
-    def __init__(self, router: Router, *, at: float | None = None, name: str = "local map") -> None:
+    def __init__(
+        self,
+        router: Router,
+        *,
+        at: float | None = None,
+        name: str = "local map",
+        low_barriers: Sequence[LowBarrier] = (),
+    ) -> None:
         from ..obstacles import ObstacleMapper
 
+        self.low_barriers = list(low_barriers)
         self.router = router
         self.at = at
         self.name = name
@@ -95,7 +108,15 @@ class LocalRoutes:
 class ServerRoutes:
     """Routes from a running ``sgd serve``; obstacles are reported to it (mode 1)."""
 
-    def __init__(self, client: Any, *, robot: str = "sgd-drive", obstacle_class: str = "medium") -> None:
+    def __init__(
+        self,
+        client: Any,
+        *,
+        robot: str = "sgd-drive",
+        obstacle_class: str = "medium",
+        low_barriers: Sequence[LowBarrier] = (),
+    ) -> None:
+        self.low_barriers = list(low_barriers)
         self.client = client
         self.robot = robot
         self.obstacle_class = obstacle_class
@@ -126,9 +147,15 @@ def open_routes(
     token: str | None = None,
     at: float | None = None,
     robot: str = "sgd-drive",
+    hazards: str | None = None,
+    scan_height: float = 0.5,
 ) -> RouteSource:
     """The route source ``sgd drive`` options name: ``--server HOST:PORT`` or ``--map MAP``
     (default: the embedded Lohmühlenpark map).
+
+    The low barriers (safety level 3) come from ``hazards`` (an OSM file), else from the map
+    when it is OSM or the embedded map; a ``.npz``/``.nav`` map or a server without
+    ``hazards`` has none (a warning: only the lidar then guards the robot).
 
     Raises
     ------
@@ -143,8 +170,31 @@ def open_routes(
         from ..client import MapClient, parse_server_address
 
         host, port = parse_server_address(server)
-        return ServerRoutes(MapClient(host, port, token=token), robot=robot)
+        barriers = _barriers(hazards, None, scan_height)
+        return ServerRoutes(MapClient(host, port, token=token), robot=robot, low_barriers=barriers)
     from ..maps import load_map
 
     loaded = load_map(map_path)
-    return LocalRoutes(Router(loaded.graph, addresses=loaded.addresses), at=at, name=loaded.source)
+    return LocalRoutes(
+        Router(loaded.graph, addresses=loaded.addresses),
+        at=at,
+        name=loaded.source,
+        low_barriers=_barriers(hazards, map_path, scan_height, embedded=map_path is None),
+    )
+
+
+def _barriers(
+    hazards: str | None, map_path: str | None, scan_height: float, *, embedded: bool = False
+) -> list[LowBarrier]:
+    from .hazards import load_low_barriers
+
+    if hazards is not None:
+        return load_low_barriers(hazards, scan_height=scan_height)
+    if embedded:
+        return load_low_barriers(None, scan_height=scan_height)
+    if map_path is not None and ".osm" in Path(map_path).name.lower():  # .osm, .osm.gz, .osm.pbf …
+        return load_low_barriers(map_path, scan_height=scan_height)
+    log.warning(
+        "no map of the barriers lower than the lidar's scan plane (give --hazards AREA.osm): only the lidar guards the robot"
+    )
+    return []

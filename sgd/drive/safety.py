@@ -22,7 +22,9 @@ level  layer                       rule
                                    plus a margin so the robot never gets closer than 1.0 m (S-2),
                                    objects of 50 mm counted by a beam rule (S-4); resume only when
                                    the way has been clear for a while.
-3–8    (reserved)
+3      map hazards                 the map's barriers lower than the lidar's scan plane: keep room,
+                                   stop when the position is too uncertain (:mod:`sgd.drive.hazards`).
+4–8    (reserved)
 9      :class:`FollowerLayer`      the path follower, alive only while odometry, IMU and GPS are fresh.
 =====  ==========================  ===============================================================
 
@@ -87,7 +89,7 @@ __all__ = [
 ]
 
 #: The levels and what they watch.
-LEVEL_NAMES = {0: "touch", 1: "user distance", 2: "lidar", 9: "path follower"}
+LEVEL_NAMES = {0: "touch", 1: "user distance", 2: "lidar", 3: "map hazards", 9: "path follower"}
 _INF = math.inf
 
 

@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from ..errors import NotFoundError
 from ..geo import LocalFrame
 from ..model import OsmData, Way
-from ..tags import parse_incline_deg, parse_length_m, parse_number, parse_width
+from ..tags import BARRIER_HEIGHTS, parse_incline_deg, parse_length_m, parse_number, parse_width
 
 __all__ = [
     "GridIndex",
@@ -41,18 +41,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: Heights (m) of linear barriers without a ``height`` tag; kinds not listed are not modelled.
-BARRIER_HEIGHTS: dict[str, float] = {
-    "wall": 1.5,
-    "fence": 1.2,
-    "hedge": 1.0,
-    "retaining_wall": 0.8,
-    "city_wall": 3.0,
-    "guard_rail": 0.75,
-    "handrail": 1.0,
-    "railing": 1.0,
-    "jersey_barrier": 0.8,
-}
 #: Storey height (m) for ``building:levels``.
 LEVEL_HEIGHT = 3.0
 #: Height of a building with neither ``height`` nor ``building:levels``.
@@ -407,7 +395,7 @@ def world_from_osm(
         if building is not None and building not in _NO_WALLS:
             add_line(way.nodes, building_height(tags, way.id, table), True, way.id)
             continue
-        barrier = tags.get("barrier")
+        barrier = tags.get("barrier", "")
         if barrier in BARRIER_HEIGHTS:
             height = parse_length_m(tags.get("height")) or BARRIER_HEIGHTS[barrier]
             add_line(way.nodes, height, False, way.id)
