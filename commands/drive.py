@@ -185,6 +185,9 @@ def drive(
                 from sgd.drive.headless import run_headless
 
                 result: Any = run_headless(spec, to, duration=max_time, **common)
+                if result.drive.state == "driving" and max_time is not None:
+                    # as the real-time runners do: the time limit ends the drive, wheels stopped
+                    result.drive.stop(result.drive.last_cycle_at or 0.0, f"time limit of {max_time:g} s")
             else:
                 from sgd.drive.devices import run_simulated
 

@@ -147,3 +147,21 @@ def test_example_drive_script(tmp_path: Path, shell) -> None:
     assert (out / "drive.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (out / "drive.png").stat().st_mode & 0o777 == (out / "drive.mcap").stat().st_mode & 0o777
     assert "/drive/decision" in (out / "info.txt").read_text(encoding="utf-8")
+
+
+def test_a_map_without_its_low_barriers_is_warned_about(run_sgd, tmp_path: Path) -> None:
+    import shutil
+
+    from sgd.data import data_path
+
+    shutil.copy(data_path("lohmuehlenpark.npz"), tmp_path / "park.npz")
+    args = ("drive", "--sim", "--fast", "--to", "53.554131889,10.023721853", "--from", "53.5537574,10.0240248")
+    bare = run_sgd(*args, "--map", "park.npz", "--max-time", "1")
+    warning = (
+        "sgd: warning: no map of the barriers lower than the lidar's scan plane (give --hazards AREA.osm): "
+        "only the lidar guards the robot\n"
+    )
+    assert bare.returncode == 3 and bare.stderr.startswith(warning)
+    given = run_sgd(*args, "--map", "park.npz", "--hazards", str(data_path("lohmuehlenpark.osm")), "--max-time", "1")
+    assert given.returncode == 3 and "warning" not in given.stderr
+    assert "stopped before the destination: time limit of 1 s" in given.stderr

@@ -945,6 +945,11 @@ class Drive:
         self._stop_wheels()
         log.info("drive %s: %s", state, detail)
 
+    @property
+    def last_cycle_at(self) -> float | None:
+        """Host time of the last control cycle (None before the first)."""
+        return self._last_cycle
+
     def stop(self, now: float, reason: str = "stopped by the operator") -> None:
         """End the drive now (Ctrl-C): the wheels stop."""
         with self._lock:

@@ -179,8 +179,14 @@ def open_routes(
         Router(loaded.graph, addresses=loaded.addresses),
         at=at,
         name=loaded.source,
-        low_barriers=_barriers(hazards, map_path, scan_height, embedded=map_path is None),
+        low_barriers=_barriers(hazards, map_path, scan_height, embedded=_is_embedded(map_path)),
     )
+
+
+def _is_embedded(map_path: str | None) -> bool:
+    from ..maps import default_map_path
+
+    return map_path is None or Path(map_path).resolve() == default_map_path().resolve()
 
 
 def _barriers(
