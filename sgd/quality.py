@@ -96,6 +96,12 @@ _CHECK_LIST = (
     Check("crossing-ways", "logical_consistency", "warning", "highways at the same height cross without a shared node"),
     Check("self-intersection", "logical_consistency", "warning", "a way crosses itself or passes a node twice"),
     Check(
+        "highway-on-wall",
+        "logical_consistency",
+        "warning",
+        "a highway drawn on a building's wall (it shares the building's outline)",
+    ),
+    Check(
         "highway-in-building",
         "logical_consistency",
         "warning",

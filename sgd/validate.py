@@ -760,6 +760,10 @@ class _Validator:
         return {"crossings": crossings, "self_intersections": self_hits}
 
     def check_buildings(self) -> dict[str, FigureValue]:
+        """Highways through buildings and highways drawn on their walls."""
+        return {**self._check_through_buildings(), **self._check_building_walls()}
+
+    def _check_through_buildings(self) -> dict[str, FigureValue]:
         """Highways running through buildings (JOSM's "Crossing building/highway").
 
         A segment counts with its length inside the building's outline shrunk by
@@ -818,6 +822,53 @@ class _Validator:
                 "tunnel=building_passage, covered=* or indoor=*",
             )
         return {"highways_in_buildings": found}
+
+    def _check_building_walls(self) -> dict[str, FigureValue]:
+        """Highways drawn on a building's wall: segments that are edges of its outline.
+
+        A pedestrian area glued to the houses around it shares their outlines; a route along
+        such an edge runs on the wall, and of the two lanes beside it one lies inside the
+        building. ``building_overlap_m`` of shared edge make a finding (per way and building).
+        """
+        net = self.net
+        edges: dict[tuple[int, int], int] = {}
+        for k, (_way_id, refs, _tags) in enumerate(self.collected.buildings):
+            ids = np.frombuffer(refs, dtype=np.int64)
+            for a, b in zip(ids[:-1].tolist(), ids[1:].tolist(), strict=True):
+                edges[(min(a, b), max(a, b))] = k
+        if not edges or not len(net.seg_a):
+            return {"highways_on_walls": 0}
+        ida, idb = net.node_id[net.seg_a], net.node_id[net.seg_b]
+        shared: dict[tuple[int, int], float] = {}
+        where: dict[tuple[int, int], int] = {}
+        for n, (a, b) in enumerate(zip(ida.tolist(), idb.tolist(), strict=True)):
+            owner = edges.get((min(a, b), max(a, b)))
+            if owner is None:
+                continue
+            key = (int(net.seg_way[n]), owner)
+            shared[key] = shared.get(key, 0.0) + float(net.seg_len[n])
+            if key not in where or net.seg_len[n] > net.seg_len[where[key]]:
+                where[key] = n
+        found = 0
+        for (w, k), metres in sorted(shared.items(), key=lambda item: (net.ways[item[0][0]].id, item[0][1])):
+            if metres < self.config.building_overlap_m or _passes_buildings(net.ways[w].tags):
+                continue
+            found += 1
+            self.flawed_ways.add(w)
+            way = net.ways[w]
+            building_id, _refs, building_tags = self.collected.buildings[k]
+            n = where[(w, k)]
+            mx = 0.5 * (net.x[net.seg_a[n]] + net.x[net.seg_b[n]])
+            my = 0.5 * (net.y[net.seg_a[n]] + net.y[net.seg_b[n]])
+            name = f" ({building_tags['name']!r})" if "name" in building_tags else ""
+            self.add(
+                "highway-on-wall",
+                [f"way/{way.id}", f"way/{building_id}"],
+                net.latlon(float(mx), float(my)),
+                f"way {way.id} (highway={way.tags.get('highway')}) runs {metres:.1f} m on the wall of building "
+                f"{building_id}{name}: it shares the building's outline, so a route along it runs on the wall",
+            )
+        return {"highways_on_walls": found}
 
     def _end_mask(self) -> NDArray[np.bool_]:
         """Nodes that end a navigation way and occur nowhere else in the network."""

@@ -49,7 +49,7 @@ def test_clean_base_has_no_findings() -> None:
 def test_every_check_has_a_test() -> None:
     tested = {
         "missing-node", "short-way", "duplicate-node", "duplicate-segment", "unconnected-end", "crossing-ways",
-        "self-intersection", "highway-in-building", "disconnected-component", "highway-value", "surface-value", "barrier-value",
+        "self-intersection", "highway-in-building", "highway-on-wall", "disconnected-component", "highway-value", "surface-value", "barrier-value",
         "unparsable-number", "contradictory-tags", "custom-value", "missing-surface", "missing-width",
         "missing-incline", "unreachable-address", "invalid-date", "stale-way", "positional-offset",
     }  # fmt: skip
@@ -271,6 +271,32 @@ def test_a_path_along_a_facade_or_to_its_entrance_is_no_finding() -> None:
         ways=ways(w2=([2, 24], FOOT), w3=([25, 26], FOOT), w30=([20, 24, 21, 22, 23, 20], {"building": "yes"})),
     )
     assert not only(report, "highway-in-building")
+
+
+def test_a_highway_drawn_on_a_wall() -> None:
+    #   4 ------------- 3 ---- 41
+    #   |               |  C   |       building C (way 31): 2-40-41-3-2 shares way 1's east edge 2-3 (40 m)
+    #   1 ------------- 2 ---- 40      (and the spur 2-5 runs on its south wall 2-40 for 10 m)
+    extra = {"n40": (70, 0), "n41": (70, 40)}
+    spur = ways(w2=([2, 40, 5], FOOT), w31=([2, 40, 41, 3, 2], {"building": "yes"}))
+    found = only(validate_sketch(nodes=nodes(**extra), ways=spur), "highway-on-wall")
+    assert [(f.ids, f.message) for f in found] == [
+        (
+            ("way/1", "way/31"),
+            "way 1 (highway=footway) runs 40.0 m on the wall of building 31: it shares the building's outline, "
+            "so a route along it runs on the wall",
+        ),
+        (
+            ("way/2", "way/31"),
+            "way 2 (highway=footway) runs 10.0 m on the wall of building 31: it shares the building's outline, "
+            "so a route along it runs on the wall",
+        ),
+    ]
+    # an entrance on the wall (one shared node) is no finding, nor is a passage
+    entrance = ways(w31=([2, 40, 41, 42, 2], {"building": "yes"}))
+    assert not only(validate_sketch(nodes=nodes(**extra, n42=(60, 40.5)), ways=entrance), "highway-on-wall")
+    covered = ways(w2=([2, 40, 5], {**FOOT, "covered": "yes"}), w31=([2, 40, 41, 42, 2], {"building": "yes"}))
+    assert not only(validate_sketch(nodes=nodes(**extra, n42=(60, 40.5)), ways=covered), "highway-on-wall")
 
 
 def test_self_intersection() -> None:

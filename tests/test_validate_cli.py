@@ -69,6 +69,7 @@ Logical consistency: sufficient (score 0.667)
 │ crossings              │      0 │
 │ self intersections     │      0 │
 │ highways in buildings  │      0 │
+│ highways on walls      │      0 │
 │ unconnected ends       │      1 │
 │ components             │      2 │
 │ largest component ways │      2 │
