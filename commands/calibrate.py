@@ -7,7 +7,7 @@ from typing import Annotated, Any, Literal
 
 import typer
 
-from .common import PlotOption, emit_json, emit_text, message
+from .common import PlotOption, emit_report, message
 
 
 def _fmt(v: float, digits: int = 5) -> str:
@@ -161,12 +161,7 @@ def calibrate_odom(
                 window=window,
                 time_offset=offset,
             )
-    if format == "json":
-        emit_json(result.to_dict(), "-")
-    else:
-        emit_text(render_calibration(result), "-")
-    for text in result.warnings:
-        message(f"sgd calibrate-odom: warning: {text}")
+    emit_report(result, format, render_calibration, command="sgd calibrate-odom")
     if plot is not None:
         plot_calibration(result, plot)
         message(f"sgd calibrate-odom: {plot}: drawn")

@@ -27,16 +27,21 @@ from typing import Annotated, Any
 import typer
 
 __all__ = [
+    "AddressesOption",
     "InputArgument",
+    "MapOption",
     "OutputOption",
     "PlotOption",
+    "ProfilesOption",
     "configure_logging",
     "emit_bytes",
     "emit_json",
+    "emit_report",
     "emit_text",
     "message",
     "progress_reporter",
     "stderr_console",
+    "stop_on_signals",
 ]
 
 OutputOption = Annotated[
@@ -200,3 +205,13 @@ def stop_on_signals() -> threading.Event:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, handler)
     return stop
+
+
+def emit_report(result: Any, format: str, render: Callable[[Any], str], *, command: str) -> None:
+    """A calibration-style result on stdout (``--format json`` or the rendered text), its warnings on stderr."""
+    if format == "json":
+        emit_json(result.to_dict(), "-")
+    else:
+        emit_text(render(result), "-")
+    for text in result.warnings:
+        message(f"{command}: warning: {text}")

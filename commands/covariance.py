@@ -8,7 +8,7 @@ from typing import Annotated, Any, Literal
 
 import typer
 
-from .common import PlotOption, emit_bytes, emit_json, emit_text, message
+from .common import PlotOption, emit_bytes, emit_report, message
 
 
 def _e(v: float | None) -> str:
@@ -130,12 +130,7 @@ def fit_covariance(
         stationary=window,
         motion_factor=motion_factor,
     )
-    if format == "json":
-        emit_json(result.to_dict(), "-")
-    else:
-        emit_text(render_covariance(result), "-")
-    for text in result.warnings:
-        message(f"sgd fit-covariance: warning: {text}")
+    emit_report(result, format, render_covariance, command="sgd fit-covariance")
     if plot is not None:
         plot_covariance(result, logs, plot)
         message(f"sgd fit-covariance: {plot}: drawn")

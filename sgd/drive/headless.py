@@ -341,9 +341,7 @@ def run_headless(
     wall0 = time.perf_counter()
     if place_robot:
         first = routes.route(start if start is not None else _start_of(scenario, world), dest, profile=profile)
-        scenario = place_scenario(scenario, first, start)
-        if start is None:
-            start = None  # the drive finds its position from GPS
+        scenario = place_scenario(scenario, first, start)  # with no start the drive finds it from GPS
     else:
         scenario = dataclasses.replace(scenario, autopilot=None)
     sim = Simulator(scenario, world=world, autopilot=False)
