@@ -343,6 +343,8 @@ def load_yaml(text: str, *, source: str, error: type[InputError] = InputError) -
         loader = _bounded_loader(yaml)(text)  # the reader checks the characters here already
     except yaml.YAMLError as exc:
         raise error(f"{source}: not valid YAML: {yaml_error_text(exc)}") from None
+    except UnicodeEncodeError as exc:  # libyaml reads UTF-8: a lone surrogate cannot be one
+        raise error(f"{source}: not valid YAML: {exc.reason} at character {exc.start}") from None
     try:
         node = loader.get_single_node()
         if node is None:
@@ -350,7 +352,7 @@ def load_yaml(text: str, *, source: str, error: type[InputError] = InputError) -
         _check_scalars(yaml, loader, node, "", error, source)
         return loader.construct_document(node)
     except yaml.YAMLError as exc:
-        raise error(f"{source}: not valid YAML: {yaml_error_text(exc)}") from None
+        raise error(f"{source}: not valid YAML: {_nesting_text(yaml_error_text(exc))}") from None
     except InputError:
         raise
     except (ValueError, OverflowError, TypeError, RecursionError) as exc:  # a constructor the check missed
@@ -364,12 +366,46 @@ def load_yaml(text: str, *, source: str, error: type[InputError] = InputError) -
 _MAX_YAML_INT_DIGITS = 30
 
 
+def _nesting_text(text: str) -> str:
+    """libyaml's depth error in sgd's words (libyaml's parser runs only below its own limit)."""
+    return text.replace("exceeded maximum nesting depth", _nesting_problem(current_limits().max_yaml_depth))
+
+
+def _nesting_problem(max_depth: int) -> str:
+    return f"nested deeper than {max_depth} levels (max_yaml_depth; raise it with $SGD_MAX_YAML_DEPTH)"
+
+
+#: libyaml's own nesting limit (``exceeded maximum nesting depth``).
+_LIBYAML_MAX_DEPTH = 1000
+
+
 def _bounded_loader(yaml: Any) -> Any:
     """A ``SafeLoader`` that refuses aliases and nesting beyond the depth limit."""
     max_depth = current_limits().max_yaml_depth
+    # libyaml's parser (when PyYAML has it) reads ten times faster than the pure-Python one;
+    # its events still go through Python's Composer, which is where aliases and depth are checked
+    # events still go through Python's Composer, which is where aliases and depth are checked;
+    # libyaml stops at 1,000 levels itself, so a higher limit takes the pure-Python parser
+    parser = getattr(getattr(yaml, "cyaml", None), "CParser", None) if yaml.__with_libyaml__ else None
+    if max_depth >= _LIBYAML_MAX_DEPTH:
+        parser = None
+    bases = (
+        (yaml.SafeLoader,)
+        if parser is None
+        else (yaml.composer.Composer, parser, yaml.constructor.SafeConstructor, yaml.resolver.Resolver)
+    )
 
-    class BoundedLoader(yaml.SafeLoader):  # type: ignore[name-defined,misc]
+    class BoundedLoader(*bases):  # type: ignore[misc]
         _depth = 0
+
+        def __init__(self, stream: str) -> None:
+            if parser is None:
+                yaml.SafeLoader.__init__(self, stream)
+                return
+            parser.__init__(self, stream)
+            yaml.composer.Composer.__init__(self)
+            yaml.constructor.SafeConstructor.__init__(self)
+            yaml.resolver.Resolver.__init__(self)
 
         def compose_node(self, parent: Any, index: Any) -> Any:
             if self.check_event(yaml.AliasEvent):
@@ -383,7 +419,7 @@ def _bounded_loader(yaml: Any) -> Any:
                 raise yaml.composer.ComposerError(
                     None,
                     None,
-                    f"nested deeper than {max_depth} levels (max_yaml_depth; raise it with $SGD_MAX_YAML_DEPTH)",
+                    _nesting_problem(max_depth),
                     event.start_mark,
                 )
             try:
