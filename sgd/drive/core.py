@@ -384,6 +384,7 @@ class Drive:
         self.integrity = LocalisationMonitor(cfg.integrity)
         self.crosscheck = SensorCrossCheck(cfg.crosscheck, antenna=(g.gps.x, g.gps.y))
         self._faults_said = 0
+        self._memory_faults_seen = 0  # input fault events the echo memory has been reset for
         self._integrity_said = 0
         self.battery = BatteryMonitor(robot.battery)
         self.state: State = "starting"
@@ -632,7 +633,8 @@ class Drive:
                 now, est, wheel_v, self.localizer.map.gps_nis, disagreement=self.crosscheck.problem(now)
             )
         if est is not None:
-            self.lidar.set_odom_pose(*est.odom)
+            self.lidar.set_odom_pose(*est.odom, t=now)
+        self._guard_memory(now)
         if est is not None and self.recorder is not None and self.frame is not None:
             lat, lon = self.frame.to_latlon(est.x, est.y)
             self.recorder.estimate(est, float(lat), float(lon))
@@ -870,7 +872,7 @@ class Drive:
         """
         if follow.arrived or (follow.v <= 0 and not follow.rotating):
             return follow
-        if follow.rotating and self.lidar.rotation_clear:
+        if follow.rotating and self.lidar.rotation_free(follow.yaw_rate):
             return follow
         if self.lidar.moving_near(4.0):
             return follow  # never squeeze past something that moves: wait for it
@@ -944,7 +946,12 @@ class Drive:
             self.touch.verdict(now),
             self.user.verdict(now),
             self.lidar.verdict(
-                now, curvature=follow.curvature, v_ref=self.follower.speed_limit, rotating=follow.rotating, v=follow.v
+                now,
+                curvature=follow.curvature,
+                v_ref=self.follower.speed_limit,
+                rotating=follow.rotating,
+                v=follow.v,
+                yaw_rate=follow.yaw_rate,
             ),
             self.checker.verdict(now),
             self.integrity.verdict(now),
@@ -968,6 +975,31 @@ class Drive:
                 )
             )
         return self.manager.arbitrate(verdicts, follow.v, follow.yaw_rate, rotating=follow.rotating)
+
+    def _guard_memory(self, now: float) -> None:
+        """Reset the lidar's echo memory when what carries it can no longer be trusted.
+
+        The memory lives in the odom frame, which the wheels and the IMU carry: a fault of the
+        odometry, the IMU, the motor controller, the lidar or the clock, odometry that has gone
+        stale (the controller is off: a robot pushed by hand moves unseen), or the wheels and
+        the IMU disagreeing (a robot pushed sideways, wheels slipping) may have moved the robot
+        under its remembered echoes. Reset, the memory refuses turning on the spot until the
+        robot has driven on (:meth:`sgd.drive.echomemory.EchoMemory.reset`): toward stopping.
+        """
+        events = self.checker.events
+        while self._memory_faults_seen < len(events):
+            _t, part, reason = events[self._memory_faults_seen]
+            self._memory_faults_seen += 1
+            if part in ("odometry", "imu", "motor", "lidar", "clock"):
+                self.lidar.forget(f"{part}: {reason}")
+        if self.lidar.memory is None or self.state != "driving":
+            return
+        odom = self.inputs.inputs.get("odometry")
+        if odom is not None and not odom.fresh(now):
+            self.lidar.forget("the odometry is stale")
+        problem = self.crosscheck.problem(now)
+        if problem is not None:
+            self.lidar.forget(problem)
 
     def _announce_faults(self, now: float) -> None:
         """Say each new input fault and each change of the localisation's integrity once."""

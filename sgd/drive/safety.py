@@ -79,6 +79,7 @@ from sgd.devices.feather import LaserFilter
 from sgd.devices.messages import LaserRange, LidarScan, TouchReading
 from sgd.devices.touch import THRESHOLD, HandsMonitor
 from sgd.drive.doorway import segment_distances
+from sgd.drive.echomemory import EchoMemory, EchoMemoryConfig
 from sgd.errors import ParameterError
 from sgd.robot.params import Robot
 
@@ -137,6 +138,9 @@ class SafetyConfig:
     moving_slow: float = 4.0  # m: something moving this close in front holds the robot to the creep speed
     moving_beams: int = 3  # neighbouring beams that must move together to count as something moving
     max_range: float = 25.0  # m, the TiM571's
+    #: the echoes beside and behind the body the scan no longer sees (sgd.drive.echomemory);
+    #: None: only the current scan is judged (the thesis's rule)
+    memory: EchoMemoryConfig | None = field(default_factory=EchoMemoryConfig)
 
     def __post_init__(self) -> None:
         for f in (
@@ -360,6 +364,8 @@ class LidarLayer:
         self._post = np.zeros(0, dtype=bool)
         #: how many echoes of the last scan were judged as the known posts of a gap
         self.post_echoes = 0
+        #: the echoes that left the field of view (sgd.drive.echomemory); None: not kept
+        self.memory = EchoMemory(g, self.config.memory) if self.config.memory is not None else None
 
     def update(self, scan: LidarScan, t: float) -> None:
         """Take a scan (``DIST1``, mm × scale, 0 = no echo; device 90° = driving direction)."""
@@ -390,6 +396,8 @@ class LidarLayer:
         beam = np.nonzero((ranges > 0.05) & (ranges <= self.slow_distance + 4.0))[0]
         rr = ranges[beam]
         self._echoes = (beam, rr, self.mount[0] + rr * self._cos[beam], self.mount[1] + rr * self._sin[beam])
+        if self.memory is not None:
+            self.memory.remember(t, ranges, self._cos, self._sin)
         self._moving = self._classify(t)
         self._extra = self._door_extra()
         self._post = self._post_echoes()
@@ -473,9 +481,36 @@ class LidarLayer:
             self.door_echoes = int(on.sum())
         return extra
 
-    def set_odom_pose(self, x: float, y: float, yaw: float) -> None:
-        """The robot's pose in the (continuous) odom frame: to tell moving objects from standing ones."""
+    def set_odom_pose(self, x: float, y: float, yaw: float, t: float | None = None) -> None:
+        """The robot's pose in the (continuous) odom frame at time ``t``: to tell moving objects
+        from standing ones, and to carry the echo memory (without ``t``: not carried)."""
         self._pose = (x, y, yaw)
+        if self.memory is not None and t is not None:
+            self.memory.observe_pose(t, x, y, yaw)
+
+    def forget(self, reason: str) -> None:
+        """Reset the echo memory (a fault of the lidar, the odometry or the IMU; a robot pushed):
+        its echoes may be misplaced, and until the robot has driven on a little it may not turn
+        on the spot (:meth:`sgd.drive.echomemory.EchoMemory.reset`)."""
+        if self.memory is not None:
+            self.memory.reset(reason)
+
+    def _memory_block(self, curvature: float, v: float) -> float:
+        """m base_footprint may go along the circle before the body comes too near a remembered
+        echo (inf: none within the robot's stopping distance from ``v``, at most the stop distance)."""
+        if self.memory is None:
+            return _INF
+        tr = self.config.reaction_time
+        horizon = min(self.stop_distance, v * tr + v * v / (2.0 * self.decel) + 0.3)
+        return self.memory.block_distance(curvature, horizon=horizon, margin=self.margin)
+
+    def rotation_free(self, yaw_rate: float = 0.0) -> bool:
+        """Whether turning on the spot towards ``yaw_rate``'s sign (0: either way) is allowed:
+        the last scan left the front's turning circle free, and no remembered echo is in the
+        way of the footprint (nor is the blind wedge unknown)."""
+        if not self._sweep:
+            return False
+        return self.memory is None or not self.memory.rotation_blocked(yaw_rate, margin=self.config.sweep_margin)
 
     def _classify(self, t: float) -> NDArray[np.bool_]:
         """Which echoes move: nothing stood within ``moving_shift`` of them ``moving_after`` s ago.
@@ -613,7 +648,12 @@ class LidarLayer:
     def distance_on(self, curvature: float) -> float:
         """m from the lidar to the nearest object on the circle of ``curvature`` in the last scan (inf: none)."""
         found = self._nearest(curvature)
-        return found.distance if found is not None else _INF
+        seen = found.distance if found is not None else _INF
+        if self.memory is None:
+            return seen
+        # a remembered echo that the footprint would come too near within the stop distance:
+        # the circle is not free (any such distance is below the stop distance)
+        return min(seen, self.memory.block_distance(curvature, horizon=self.stop_distance, margin=self.margin))
 
     def points(self, max_range: float = 6.0) -> NDArray[np.float64]:
         """The last scan's echoes within ``max_range`` as (x, y) in base_footprint (m)."""
@@ -659,13 +699,23 @@ class LidarLayer:
         self.margin = cfg.min_margin + (cfg.corridor_margin - cfg.min_margin) * share
 
     def verdict(
-        self, now: float, *, curvature: float = 0.0, v_ref: float = 1.0, rotating: bool = False, v: float | None = None
+        self,
+        now: float,
+        *,
+        curvature: float = 0.0,
+        v_ref: float = 1.0,
+        rotating: bool = False,
+        v: float | None = None,
+        yaw_rate: float = 0.0,
     ) -> Verdict:
         if not self.watch.fresh(now):
             self.obstacle = None
+            # what was remembered can no longer be carved or refreshed: forgotten, and no turn
+            # on the spot until the scans have refilled the body's sides
+            self.forget("the lidar is stale")
             return _stale(2, self.name, "lidar", self.watch.age(now))
         self.set_motion(0.0 if rotating else curvature, v_ref if v is None else v, v_ref)
-        rotate = self._sweep
+        rotate = self.rotation_free(yaw_rate if rotating else 0.0) if self.memory is not None else self._sweep
         seen = _twice(self._current, self._previous)
         ahead = _twice(self._current_path, self._previous_path)
         self.obstacle = seen if seen is not None else ahead
@@ -673,7 +723,19 @@ class LidarLayer:
         d_slow = min(d, ahead.distance if ahead is not None else _INF)
         if rotating:
             # on the spot only the swept circle matters
-            return Verdict(2, self.name, rotate=rotate, reason="" if rotate else "something within the turning circle")
+            why = ""
+            if not rotate:
+                why = "something within the turning circle"
+                if self._sweep and self.memory is not None:
+                    why = (
+                        f"the body's sides are unknown ({self.memory.reset_reason})"
+                        if self.memory.unsure
+                        else "a remembered echo beside the body is in the way of the turn"
+                    )
+            return Verdict(2, self.name, rotate=rotate, reason=why)
+        # what left the field of view: the footprint swept along the circle against the memory
+        v_now = v_ref if v is None else v
+        behind = self._memory_block(curvature, v_now) if v_now > 0 else _INF
         if d <= self.stop_distance:
             self._stopped_since = now if self._stopped_since is None else self._stopped_since
             self._clear_since = None
@@ -695,21 +757,37 @@ class LidarLayer:
                     rotate=rotate,
                     reason=f"waiting for the way to clear ({d:.2f} m)",
                 )
+        if behind <= (self.memory.config.step if self.memory is not None else 0.0):
+            return Verdict(
+                2,
+                self.name,
+                stop=True,
+                factor=0.0,
+                rotate=rotate,
+                reason="a remembered echo beside the body (out of the lidar's view) is in the way",
+            )
         # slowing: for what is on the circle or on the path; stopping (above) only for the circle
         cap = self.speed_cap(d_slow, v_ref) if d_slow > self.stop_distance else self.speed_cap(d, v_ref)
+        why = f"obstacle at {min(d, d_slow):.2f} m"
+        if math.isfinite(behind):
+            # stop before the footprint reaches it: the braking curve with its reaction time
+            a, tr = self.decel, self.config.reaction_time
+            cap_behind = a * (-tr + math.sqrt(tr * tr + 2.0 * behind / a))
+            if cap_behind < cap:
+                cap, why = cap_behind, f"a remembered echo beside the body: {behind:.2f} m to go"
         if self.moving_near(self.config.moving_slow):
             # someone walking close by may step into the way: slow enough to stop in time
             slow = self.config.creep * v_ref
             if slow < cap:
                 return Verdict(2, self.name, speed_cap=slow, rotate=rotate, reason="someone moving close by")
         if math.isfinite(cap):
-            return Verdict(2, self.name, speed_cap=cap, rotate=rotate, reason=f"obstacle at {min(d, d_slow):.2f} m")
+            return Verdict(2, self.name, speed_cap=cap, rotate=rotate, reason=why)
         return Verdict(2, self.name, rotate=rotate)
 
     @property
     def rotation_clear(self) -> bool:
-        """Whether the last scan left the front's turning circle free."""
-        return self._sweep
+        """Whether turning on the spot either way is allowed (:meth:`rotation_free`)."""
+        return self.rotation_free(0.0)
 
     @property
     def blocked(self) -> bool:
