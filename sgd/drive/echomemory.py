@@ -11,13 +11,15 @@ the body reaches one.
 
 What it keeps, and for how long:
 
-- each scan's echoes within ``reach`` of base_footprint, one per ``cell`` (the newest), at most
-  ``max_points`` (the oldest go first);
+- each scan's echoes within ``reach`` of base_footprint that the scan before saw too (within
+  ``confirm``: a lone spurious return is not kept — S-4's two scans), one per ``cell`` (the
+  newest), at most ``max_points`` (the oldest go first);
 - an echo is forgotten after ``max_age`` seconds or ``max_travel`` metres of odometry since it was
   last seen (the odometry's drift grows with both), and at once where a current scan covers its
-  place: its beam (and the two beside it) reach at least as far — the place is empty now or the
-  echo is there again, and then the current scan judges it by S-2 (*replaced*, never duplicated);
-  a beam without an echo or a nearer echo (something in front of it) does not clear it;
+  place: its beam and the two beside it reach at least as far, or have no echo at all (nothing
+  within the lidar's range) — the place is empty now or the echo is there again, and then the
+  current scan judges it by S-2 (*replaced*, never duplicated). Only a nearer echo on one of
+  those beams (something in front of it) leaves it remembered;
 - only what the latest scan did not see is judged (what it sees is level 2's S-2 business).
 
 How it fails toward stopping:
@@ -48,6 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from sgd.errors import ParameterError
 from sgd.robot.params import Geometry
@@ -81,6 +84,8 @@ class EchoMemoryConfig:
         was seen (the heading error moves an echo by its distance × the angle).
     carve_tolerance
         m: a current echo this much nearer than a remembered one on its beam still covers its place.
+    confirm
+        m: an echo is remembered only when the scan before had one this near it (in the odom frame).
     rotation_angle
         rad of a turn on the spot that are swept (in the commanded direction).
     refill
@@ -101,6 +106,7 @@ class EchoMemoryConfig:
     drift_per_m: float = 0.02
     drift_per_rad: float = 0.05
     carve_tolerance: float = 0.10
+    confirm: float = 0.10
     rotation_angle: float = math.pi / 2.0
     refill: float = 1.0
     jump_speed: float = 3.0
@@ -121,7 +127,7 @@ class EchoMemoryConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ParameterError(f"memory.{name}: must be > 0, got {value}")
-        for name in ("slack", "drift_per_m", "drift_per_rad", "carve_tolerance", "refill"):
+        for name in ("slack", "drift_per_m", "drift_per_rad", "carve_tolerance", "confirm", "refill"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ParameterError(f"memory.{name}: must be ≥ 0, got {value}")
@@ -182,6 +188,7 @@ class EchoMemory:
         self.turned = 0.0
         self._scan_t = -math.inf
         self.scans = 0
+        self._previous: tuple[NDArray[np.float64], NDArray[np.float64]] = (np.zeros(0), np.zeros(0))
         #: the odometer reading of the last reset that left the blind wedge unknown (None: known)
         self._unsure_from: float | None = None
         #: why the memory was last reset (for the log and the verdict's reason)
@@ -269,6 +276,17 @@ class EchoMemory:
         bx, by = bx[keep], by[keep]
         ox = x0 + bx * c - by * s
         oy = y0 + bx * s + by * c
+        # an echo counts when the scan before had one near it (S-4's two scans): a lone
+        # spurious return (dust, a raindrop) is not remembered — no later beam might clear it
+        previous, self._previous = self._previous, (ox, oy)
+        if len(ox) and len(previous[0]):
+            gap, _ = cKDTree(np.column_stack(previous)).query(
+                np.column_stack([ox, oy]), distance_upper_bound=cfg.confirm
+            )
+            ok = np.isfinite(gap)
+            ox, oy = ox[ok], oy[ok]
+        else:
+            ox, oy = ox[:0], oy[:0]
         n = len(ox)
         self._x = np.concatenate([self._x, ox])
         self._y = np.concatenate([self._y, oy])
@@ -331,10 +349,11 @@ class EchoMemory:
         covered = np.zeros(len(r), dtype=bool)
         if inside.any():
             j = k[inside].astype(np.int64)
-            # the beam and both beside it reach at least as far (an echo there, or beyond it)
-            reach = np.minimum(np.minimum(ranges[j - 1], ranges[j]), ranges[j + 1])
-            echo = (ranges[j - 1] > 0.05) & (ranges[j] > 0.05) & (ranges[j + 1] > 0.05)
-            covered[inside] = echo & (reach >= r[inside] - self.config.carve_tolerance)
+            # the beam and both beside it reach at least as far: an echo there or beyond it, or
+            # none (nothing within the lidar's range on that beam: the place is seen empty)
+            far = np.where(ranges > 0.05, ranges, math.inf)
+            reach = np.minimum(np.minimum(far[j - 1], far[j]), far[j + 1])
+            covered[inside] = reach >= r[inside] - self.config.carve_tolerance
         if covered.any():
             self._select(np.nonzero(~covered)[0])
 
@@ -363,6 +382,7 @@ class EchoMemory:
         if had and self._unsure_from is None:
             log.info("echo memory reset: %s", reason)
         self._select(np.zeros(0, dtype=np.int64))
+        self._previous = (np.zeros(0), np.zeros(0))
         self._judged = None
         if had:
             # before the first scan there was nothing to forget: the start is no reset
