@@ -155,7 +155,7 @@ def test_a_current_scan_that_shows_the_place_empty_clears_it() -> None:
     run.step((0.0, 0.0, 0.0), [], backdrop=True)
     ox, oy, _t = memory.echoes()
     assert not np.any(np.hypot(ox - 1.80, oy + 0.70) <= 0.3)  # the place is empty: forgotten
-    bx, by, _ = memory.judged()
+    bx, _by, _ = memory.judged()
     assert len(bx) == 0
 
 
@@ -212,9 +212,9 @@ def test_the_signed_distance_and_the_config_checks() -> None:
         np.array([0.5, 0.5, 1.0, -0.2]), np.array([0.0, 0.5, 0.0, 0.0]), front=0.92, back=-0.1, half=0.38
     )
     assert d == pytest.approx([-0.38, 0.12, 0.08, 0.1])
-    with pytest.raises(ParameterError, match="memory.max_age"):
+    with pytest.raises(ParameterError, match=r"memory\.max_age"):
         EchoMemoryConfig(max_age=0.0)
-    with pytest.raises(ParameterError, match="memory.max_points"):
+    with pytest.raises(ParameterError, match=r"memory\.max_points"):
         EchoMemoryConfig(max_points=0)
     # a memory without a pose takes no scan (no frame to carry it in)
     m = EchoMemory(default_robot().geometry)

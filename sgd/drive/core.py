@@ -385,6 +385,7 @@ class Drive:
         self.crosscheck = SensorCrossCheck(cfg.crosscheck, antenna=(g.gps.x, g.gps.y))
         self._faults_said = 0
         self._memory_faults_seen = 0  # input fault events the echo memory has been reset for
+        self._disagreement: str | None = None  # the sensors' cross-check this cycle (sgd.drive.crosscheck)
         self._integrity_said = 0
         self.battery = BatteryMonitor(robot.battery)
         self.state: State = "starting"
@@ -629,9 +630,8 @@ class Drive:
             wheel_v = self._odom_last[0] if self._odom_last is not None and now - self._odom_last[1] < 0.5 else None
             if est is not None:
                 self.crosscheck.pose(est.t, est.odom, est.map_to_odom)
-            self.integrity.update(
-                now, est, wheel_v, self.localizer.map.gps_nis, disagreement=self.crosscheck.problem(now)
-            )
+            self._disagreement = self.crosscheck.problem(now)
+            self.integrity.update(now, est, wheel_v, self.localizer.map.gps_nis, disagreement=self._disagreement)
         if est is not None:
             self.lidar.set_odom_pose(*est.odom, t=now)
         self._guard_memory(now)
@@ -997,9 +997,8 @@ class Drive:
         odom = self.inputs.inputs.get("odometry")
         if odom is not None and not odom.fresh(now):
             self.lidar.forget("the odometry is stale")
-        problem = self.crosscheck.problem(now)
-        if problem is not None:
-            self.lidar.forget(problem)
+        if self._disagreement is not None:
+            self.lidar.forget(self._disagreement)
 
     def _announce_faults(self, now: float) -> None:
         """Say each new input fault and each change of the localisation's integrity once."""

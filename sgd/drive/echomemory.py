@@ -254,7 +254,9 @@ class EchoMemory:
         mid = yaw + 0.5 * w * dt
         return x + v * dt * math.cos(mid), y + v * dt * math.sin(mid), yaw + w * dt
 
-    def remember(self, t: float, ranges: NDArray[np.float64], cos: NDArray[np.float64], sin: NDArray[np.float64]) -> None:
+    def remember(
+        self, t: float, ranges: NDArray[np.float64], cos: NDArray[np.float64], sin: NDArray[np.float64]
+    ) -> None:
         """Take a scan at ``t``: ranges (m, 0 = no echo) on beams of bearing cos/sin (lidar frame,
         0 = straight ahead, in order). Clears the remembered echoes this scan covers, adds its own."""
         pose = self._pose_at(t)
@@ -428,9 +430,12 @@ class EchoMemory:
         px, py, slack = px[near], py[near], slack[near]
         c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
         dx, dy = px[None, :] - poses[:, 0:1], py[None, :] - poses[:, 1:2]
-        d = footprint_signed_distance(
-            dx * c + dy * s, -dx * s + dy * c, front=self.front, back=self.back, half=self.half
-        ) - slack[None, :]
+        d = (
+            footprint_signed_distance(
+                dx * c + dy * s, -dx * s + dy * c, front=self.front, back=self.back, half=self.half
+            )
+            - slack[None, :]
+        )
         now = d[0]
         # 3 mm: the poses' sampling, never a gap the footprint closes
         bad = (d < margin) & (d < now[None, :] - 0.003)
