@@ -220,3 +220,25 @@ def test_the_signed_distance_and_the_config_checks() -> None:
     m = EchoMemory(default_robot().geometry)
     m.remember(0.0, np.ones(811), np.ones(811), np.zeros(811))
     assert len(m) == 0
+
+
+@pytest.mark.parametrize(("device", "kind", "words"), [("odometry", "nan", "odometry"), ("imu", "nan", "imu")])
+def test_a_fault_in_the_drive_resets_the_memory(device: str, kind: str, words: str) -> None:
+    """On the lane (tests.helpers.drive): a fault of what carries the odom frame resets the memory —
+    the drive stops for the fault, and may not turn on the spot until it has driven on."""
+    from sgd.drive.core import DriveConfig
+    from sgd.sim.faults import FaultSpec
+    from tests.helpers import drive as kit
+
+    scenario = kit.lane_scenario(3, faults=(FaultSpec(3.0, device, kind),))  # type: ignore[arg-type]
+    seen: list[bool] = []
+    res = kit.lane_drive(
+        scenario,
+        duration=4.0,
+        config=DriveConfig(block_time=1000.0),
+        on_cycle=lambda drive, sim: seen.append(drive.lidar.memory.scans > 0) if sim.time < 2.9 else None,
+    )
+    memory = res.drive.lidar.memory
+    assert memory is not None and any(seen)  # it took scans before the fault
+    assert words in memory.reset_reason, memory.reset_reason
+    assert memory.unsure and memory.rotation_blocked(0.0, margin=0.1)
