@@ -715,7 +715,8 @@ class LidarLayer:
             self.forget("the lidar is stale")
             return _stale(2, self.name, "lidar", self.watch.age(now))
         self.set_motion(0.0 if rotating else curvature, v_ref if v is None else v, v_ref)
-        rotate = self.rotation_free(yaw_rate if rotating else 0.0) if self.memory is not None else self._sweep
+        # the memory's sweep of a turn only for a turn (the flag does not matter to a forward command)
+        rotate = self.rotation_free(yaw_rate) if rotating else self._sweep
         seen = _twice(self._current, self._previous)
         ahead = _twice(self._current_path, self._previous_path)
         self.obstacle = seen if seen is not None else ahead

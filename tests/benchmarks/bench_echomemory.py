@@ -37,10 +37,10 @@ START = "53.55592330,10.02221351"
 TIMED = ("observe_pose", "remember", "block_distance", "rotation_blocked")
 
 
-def _drive(seconds: float, *, memory: bool) -> tuple[Any, float, int]:
+def _drive(seconds: float, *, memory: bool) -> tuple[Any, dict[str, float], dict[str, int]]:
     robot = default_robot()
-    spent = [0.0]
-    calls = [0]
+    spent = dict.fromkeys(TIMED, 0.0)
+    calls = dict.fromkeys(TIMED, 0)
     wrapped: list[bool] = []
 
     def wrap(drive: Any, _sim: Any) -> None:
@@ -51,13 +51,13 @@ def _drive(seconds: float, *, memory: bool) -> tuple[Any, float, int]:
         for name in TIMED:
             inner = getattr(mem, name)
 
-            def timed(*a: Any, _inner: Any = inner, **k: Any) -> Any:
+            def timed(*a: Any, _inner: Any = inner, _name: str = name, **k: Any) -> Any:
                 t0 = time.thread_time()
                 try:
                     return _inner(*a, **k)
                 finally:
-                    spent[0] += time.thread_time() - t0
-                    calls[0] += 1
+                    spent[_name] += time.thread_time() - t0
+                    calls[_name] += 1
 
             setattr(mem, name, timed)
 
@@ -75,7 +75,7 @@ def _drive(seconds: float, *, memory: bool) -> tuple[Any, float, int]:
         on_cycle=wrap,
         duration=seconds,
     )
-    return res, spent[0], calls[0]
+    return res, spent, calls
 
 
 def main() -> None:
@@ -92,7 +92,13 @@ def main() -> None:
         )
     ratio = with_mem.cycle_cpu.mean() / max(without.cycle_cpu.mean(), 1e-12)
     print(f"cycle CPU, with / without: {ratio:.2f}")
-    print(f"inside the memory: {1000.0 * spent / max(n, 1):.3f} ms per cycle ({calls} calls over {n} cycles)")
+    total = sum(spent.values())
+    print(f"inside the memory: {1000.0 * total / max(n, 1):.3f} ms per cycle ({sum(calls.values())} calls, {n} cycles)")
+    for name in TIMED:
+        per = 1000.0 * spent[name] / max(calls[name], 1)
+        print(
+            f"  {name:17s} {calls[name]:6d} calls  {per:.3f} ms each  {1000.0 * spent[name] / max(n, 1):.3f} ms per cycle"
+        )
 
 
 if __name__ == "__main__":
