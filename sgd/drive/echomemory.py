@@ -415,11 +415,16 @@ class EchoMemory:
         self._judged = (bx, by, slack)
         return self._judged
 
-    def _first_block(self, poses: NDArray[np.float64], margin: float) -> int | None:
+    def _first_block(
+        self, poses: NDArray[np.float64], margin: float, keep: NDArray[np.bool_] | None = None
+    ) -> int | None:
         """Index of the first pose (rows x, y, yaw in base_footprint now; row 0 = now) at which the
         footprint comes nearer than ``margin`` + slack to a judged echo it was not that near to
-        already, or nearer than it already was; None: none does."""
+        already, or nearer than it already was; None: none does. ``keep``: the judged echoes
+        that can matter (the others are outside what the motion sweeps)."""
         px, py, slack = self.judged()
+        if keep is not None:
+            px, py, slack = px[keep], py[keep], slack[keep]
         if len(px) == 0:
             return None
         # only echoes the swept footprint can reach
@@ -455,7 +460,25 @@ class EchoMemory:
         else:
             th = curvature * s
             poses = np.column_stack([np.sin(th) / curvature, (1.0 - np.cos(th)) / curvature, th])
-        k = self._first_block(poses, margin)
+        # only the echoes in the band the body sweeps along the circle can be reached (with the
+        # margin and the slack): beside a straight way |y| within the half width, on a circle of
+        # radius R the annulus from the inner side's to the outer front corner's radius
+        px, py, slack = self.judged()
+        if len(px) == 0:
+            return math.inf
+        pad = margin + slack + 0.01
+        if abs(curvature) < 1e-6:
+            keep = (np.abs(py) <= self.half + pad) & (px >= self.back - pad)
+        else:
+            radius = 1.0 / abs(curvature)
+            side = math.copysign(1.0, curvature)
+            rho = np.hypot(px, py - side * radius)
+            inner = max(radius - self.half, 0.0)
+            outer = math.hypot(radius + self.half, max(self.front, -self.back))
+            keep = (rho >= inner - pad) & (rho <= outer + pad)
+        if not keep.any():
+            return math.inf
+        k = self._first_block(poses, margin, keep)
         return math.inf if k is None else float(s[max(k - 1, 0)])
 
     def rotation_blocked(self, direction: float, *, margin: float) -> bool:
