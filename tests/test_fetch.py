@@ -181,6 +181,37 @@ def test_cache_answers_repeated_queries(overpass_server: ScriptedServer, data_di
     assert len(overpass_server.requests) == 2
 
 
+def test_the_cache_keeps_the_newest_answers_within_its_size(
+    overpass_server: ScriptedServer, data_dir: Path, tmp_path: Path
+) -> None:
+    import sqlite3
+    import zlib
+
+    answer = overpass_data(data_dir, "way-02.xml")
+    overpass_server.replies = [Reply(200, answer)] * 4
+    one = len(zlib.compress(answer, 6))
+    config = settings(overpass_server, tmp_path, cache_max_bytes=2 * one)
+    areas = [BONN, "50.73,7.16,50.77,7.19", "50.72,7.15,50.78,7.20"]  # three queries
+    for area in areas:
+        fetch_overpass(parse_bbox(area), settings=config)
+    with sqlite3.connect(tmp_path / "cache.sqlite") as db:
+        assert db.execute("SELECT count(*), sum(length(body)) FROM responses").fetchone() == (2, 2 * one)
+    # the oldest went: asked again, it comes from the server; the newest is still cached
+    assert fetch_overpass(parse_bbox(areas[2]), settings=config).from_cache is True
+    assert fetch_overpass(parse_bbox(areas[0]), settings=config).from_cache is False
+    assert len(overpass_server.requests) == 4
+
+
+def test_answers_past_their_age_are_deleted(overpass_server: ScriptedServer, data_dir: Path, tmp_path: Path) -> None:
+    import sqlite3
+
+    overpass_server.replies = [Reply(200, overpass_data(data_dir, "way-02.xml"))] * 2
+    fetch_overpass(parse_bbox(BONN), settings=settings(overpass_server, tmp_path))
+    fetch_overpass(parse_bbox("50.73,7.16,50.77,7.19"), settings=settings(overpass_server, tmp_path, cache_max_age=0))
+    with sqlite3.connect(tmp_path / "cache.sqlite") as db:
+        assert db.execute("SELECT count(*) FROM responses").fetchone() == (1,)
+
+
 def test_errors_are_not_cached(overpass_server: ScriptedServer, data_dir: Path, tmp_path: Path) -> None:
     overpass_server.replies = [
         Reply(200, overpass_data(data_dir, "remark-runtime-error-01.xml")),

@@ -88,7 +88,11 @@ class OverpassSettings:
     cache_path
         SQLite file of cached answers; ``None`` disables the cache.
     cache_max_age
-        Cached answers older than this many seconds are not used.
+        Cached answers older than this many seconds are not used (and are deleted when an
+        answer is stored).
+    cache_max_bytes
+        The cache keeps the newest answers whose compressed bodies fit into this many bytes
+        (256 MiB by default; an area's answer is a few MB): it cannot fill a disk.
     """
 
     endpoint: str = DEFAULT_ENDPOINT
@@ -98,6 +102,7 @@ class OverpassSettings:
     max_wait: float = 120.0
     cache_path: Path | None = field(default_factory=default_cache_path)
     cache_max_age: float = 24 * 3600.0
+    cache_max_bytes: int = 256 * 2**20
 
     def __post_init__(self) -> None:
         scheme = urllib.parse.urlsplit(self.endpoint).scheme
@@ -109,6 +114,8 @@ class OverpassSettings:
             raise ParameterError(f"retries: must be 0 or more, got {self.retries}")
         if self.backoff < 0 or self.max_wait < 0:
             raise ParameterError("backoff/max_wait: must not be negative")
+        if self.cache_max_bytes < 0:
+            raise ParameterError(f"cache_max_bytes: must not be negative, got {self.cache_max_bytes}")
 
 
 @dataclass(slots=True)
@@ -162,7 +169,7 @@ def build_query(area: Area, *, selection: Selection = DEFAULT_SELECTION, timeout
 
 
 class ResponseCache:
-    """Overpass answers in SQLite, keyed by endpoint and query."""
+    """Overpass answers in SQLite, keyed by endpoint and query, bounded in age and size."""
 
     def __init__(self, path: Path) -> None:
         self.path = path
@@ -198,12 +205,23 @@ class ResponseCache:
         except zlib.error:
             return None
 
-    def put(self, endpoint: str, query: str, body: bytes) -> None:
+    def put(self, endpoint: str, query: str, body: bytes, *, max_age: float, max_bytes: int) -> None:
+        """Store an answer, then drop answers older than ``max_age`` seconds and the oldest
+        beyond ``max_bytes`` of compressed bodies (the one just stored is kept even if larger)."""
+        now = time.time()
         try:
             with self._connect() as db:
                 db.execute(
                     "INSERT OR REPLACE INTO responses VALUES (?, ?, ?, ?, ?)",
-                    (self.key(endpoint, query), endpoint, query, time.time(), zlib.compress(body, 6)),
+                    (self.key(endpoint, query), endpoint, query, now, zlib.compress(body, 6)),
+                )
+                db.execute("DELETE FROM responses WHERE created < ?", (now - max_age,))
+                # newest first: every answer whose running total passes the bound goes
+                db.execute(
+                    "DELETE FROM responses WHERE key IN (SELECT key FROM (SELECT key,"
+                    " SUM(LENGTH(body)) OVER (ORDER BY created DESC, key) AS total FROM responses)"
+                    " WHERE total > ?) AND key != ?",
+                    (max_bytes, self.key(endpoint, query)),
                 )
         except sqlite3.Error as exc:
             log.warning("cannot write cache %s: %s", self.path, exc)
@@ -439,7 +457,13 @@ def fetch_overpass(
         _raise_on_remarks(header)
         data = OsmData.from_elements(elements)
         if not from_cache and settings.cache_path is not None:
-            ResponseCache(settings.cache_path).put(settings.endpoint, text, path.read_bytes())
+            ResponseCache(settings.cache_path).put(
+                settings.endpoint,
+                text,
+                path.read_bytes(),
+                max_age=settings.cache_max_age,
+                max_bytes=settings.cache_max_bytes,
+            )
     finally:
         path.unlink(missing_ok=True)
     data.header = OsmHeader(attrs={"version": "0.6"}, bounds=_area_bounds(area), notes=header.notes)
