@@ -17,7 +17,7 @@ from tests.helpers.fuzz import Target, check, mutate, targets
 
 TARGETS = {t.name: t for t in targets()}
 # file parsers through a temporary file (PBF, users XML, profiles) are slower per input
-EXAMPLES = {"osm-pbf": 60, "users-xml": 100, "yaml-profile": 100}
+EXAMPLES = {"osm-pbf": 60, "osm-pbf-clip": 60, "users-xml": 100, "yaml-profile": 100}
 
 
 @pytest.mark.parametrize("name", sorted(TARGETS))

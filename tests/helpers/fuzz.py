@@ -26,10 +26,13 @@ from sgd.devices.nmea import NmeaCodec
 from sgd.devices.touch import TouchCodec
 from sgd.errors import SgdError
 from sgd.fileio import load_yaml
+from sgd.geo import BBox
 from sgd.map.addresses import parse_adr
 from sgd.map.navfile import read_nav
 from sgd.map.overlay import overlay_from_yaml
+from sgd.osm.extract import Clipper, Selection
 from sgd.osm.io import read_osm
+from sgd.osm.pbf import output_pbf, scan_pbf
 from sgd.robot.params import robot_from_dict
 from sgd.routing.profiles import load_profiles
 from sgd.server.protocol import decode_request, mode_of
@@ -85,6 +88,13 @@ def _codec(make: Callable[[], object]) -> Callable[[bytes], object]:
     return parse
 
 
+def _clip_pbf(path: Path) -> object:
+    """``sgd fetch --source X.osm.pbf --bbox …``'s path: osmium's filters, then the kept elements."""
+    clipper = Clipper(BBox(53.55, 10.02, 53.56, 10.03), Selection())
+    scan_pbf(clipper, str(path), name=path.name)
+    return list(output_pbf(clipper, str(path), name=path.name))
+
+
 def _request(data: bytes) -> object:
     request = decode_request(data)
     return mode_of(request)
@@ -136,6 +146,7 @@ def targets() -> list[Target]:
     return [
         Target("osm-xml", (_small_osm(), _head(DATA / "osm" / "monaco.osm.gz")), lambda d: read_osm(io.BytesIO(d))),
         Target("osm-pbf", (_pbf_seed(),), lambda d: _spooled(".osm.pbf", d, read_osm)),
+        Target("osm-pbf-clip", (_pbf_seed(),), lambda d: _spooled(".osm.pbf", d, _clip_pbf)),
         Target("nav", (nav[:8192], nav[-4096:]), lambda d: read_nav(io.BytesIO(d), name="fuzz.nav")),
         Target("adr", (adr[:4096],), lambda d: parse_adr(d.decode("utf-8", "replace"), source="fuzz.adr")),
         Target("users-xml", (users,), lambda d: _spooled(".xml", d, load_profiles)),
