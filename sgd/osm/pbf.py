@@ -20,11 +20,9 @@ order, so an unsorted PBF file is clipped instead of refused.
 from __future__ import annotations
 
 import logging
-import os
 import sys
 from array import array
 from collections.abc import Iterator
-from contextlib import contextmanager
 from datetime import datetime
 from typing import Any
 
@@ -59,14 +57,20 @@ def read_pbf_header(path: str, *, name: str) -> OsmHeader:
 
 
 def _read_header(path: str, name: str) -> tuple[OsmHeader, bool]:
-    """The header, and whether the file is a history file (may hold deleted objects)."""
+    """The header, and whether the file is a history file (may hold deleted objects).
+
+    Decoded from the file's first blob in memory, not from the file: libosmium (2.23, pyosmium
+    4.3) leaves a file's descriptor open when it cannot decode it, and a file that is not PBF
+    at all (the commonest bad input) fails at its header. Descriptors leak still where a
+    later blob is bad (one per such file; docs/hardening.md).
+    """
     try:
-        with _closing_orphaned_descriptors(path):
-            reader = osmium.io.Reader(path, osmium.osm.osm_entity_bits.NOTHING)
-            try:
-                pbf_header = reader.header()
-            finally:
-                reader.close()
+        buffer = osmium.io.FileBuffer(_first_blob(path), "pbf")
+        reader = osmium.io.Reader(buffer, osmium.osm.osm_entity_bits.NOTHING)
+        try:
+            pbf_header = reader.header()
+        finally:
+            reader.close()
     except RuntimeError as exc:
         raise OsmParseError(f"cannot read PBF: {exc}", source=name) from None
     header = OsmHeader(attrs={"version": "0.6"})
@@ -79,44 +83,61 @@ def _read_header(path: str, name: str) -> tuple[OsmHeader, bool]:
     return header, bool(pbf_header.has_multiple_object_versions)
 
 
-@contextmanager
-def _closing_orphaned_descriptors(path: str) -> Iterator[None]:
-    """Close the descriptor of ``path`` that osmium leaves open when it fails to read a file.
+#: The PBF format's limits: a BlobHeader below 64 KiB, a Blob below 32 MiB.
+_MAX_BLOB_HEADER = 64 << 10
+_MAX_BLOB = 32 << 20
 
-    libosmium (2.23, pyosmium 4.3) does not close a file's descriptor when a blob cannot be
-    decoded, also after the reader is closed and gone (its threads have ended; nothing will
-    use or close it): one descriptor per bad file, which a long-running process reading
-    untrusted files runs out of (a fuzz run did, after ~100,000 bad files). A reader left
-    early (the first node only) leaks it too when its read-ahead fails. When the block ends,
-    its readers are closed (pyosmium closes one when its iteration ends, is left or fails), so
-    the descriptors that refer to ``path`` and were not open before are such orphans: they
-    are closed. Linux only (``/proc/self/fd``); elsewhere nothing is done.
+
+def _first_blob(path: str) -> bytes:
+    """The bytes of a PBF file's first blob (its header), framed by the BlobHeader's ``datasize``.
+
+    Where the framing cannot be read, the first 64 KiB, for osmium to name the problem.
     """
-    before = _descriptors_of(path)
-    try:
-        yield
-    finally:
-        for fd in sorted(_descriptors_of(path) - before):
-            os.close(fd)
-            log.debug("closed descriptor %d of %s that osmium left open", fd, path)
+    with open(path, "rb") as file:
+        head = file.read(4 + _MAX_BLOB_HEADER)
+        size = int.from_bytes(head[:4], "big")
+        datasize = _blob_header_datasize(head[4 : 4 + size]) if 0 < size <= _MAX_BLOB_HEADER else None
+        if datasize is None or not 0 <= datasize <= _MAX_BLOB:
+            return head
+        end = 4 + size + datasize
+        return head[:end] if end <= len(head) else head + file.read(end - len(head))
 
 
-def _descriptors_of(path: str) -> set[int]:
-    """This process's open descriptors that refer to the file ``path`` (Linux; else empty)."""
-    try:
-        target = os.stat(path)
-        numbers = [int(fd) for fd in os.listdir("/proc/self/fd")]
-    except OSError:
-        return set()
-    found = set()
-    for fd in numbers:
-        try:
-            st = os.fstat(fd)
-        except OSError:  # the listing's own descriptor, closed already
-            continue
-        if (st.st_dev, st.st_ino) == (target.st_dev, target.st_ino):
-            found.add(fd)
-    return found
+def _blob_header_datasize(data: bytes) -> int | None:
+    """Field 3 (``datasize``, a varint) of a BlobHeader message; None where it is not there."""
+    at = 0
+    while at < len(data):
+        key, at = _varint(data, at)
+        if key is None:
+            return None
+        field, wire = key >> 3, key & 7
+        if wire == 0:
+            value, at = _varint(data, at)
+            if value is None:
+                return None
+            if field == 3:
+                return value
+        elif wire == 2:
+            length, at = _varint(data, at)
+            if length is None:
+                return None
+            at += length
+        else:
+            return None
+    return None
+
+
+def _varint(data: bytes, at: int) -> tuple[int | None, int]:
+    """A protobuf varint at ``at``: its value (None if cut off or too long) and the next offset."""
+    value = shift = 0
+    while at < len(data) and shift < 64:
+        byte = data[at]
+        at += 1
+        value |= (byte & 0x7F) << shift
+        if not byte & 0x80:
+            return value, at
+        shift += 7
+    return None, at
 
 
 class _Converter:
@@ -235,11 +256,10 @@ def iter_pbf(path: str, *, name: str, deleted: list[int] | None = None) -> Itera
     """
     convert = _Converter(name, current_limits(), history=_read_header(path, name)[1])
     try:
-        with _closing_orphaned_descriptors(path):
-            for obj in osmium.FileProcessor(path):
-                element = convert.element(obj)
-                if element is not None:
-                    yield element
+        for obj in osmium.FileProcessor(path):
+            element = convert.element(obj)
+            if element is not None:
+                yield element
     except RuntimeError as exc:
         raise OsmParseError(f"cannot read PBF: {exc}", source=name) from None
     finally:
@@ -294,9 +314,8 @@ class _NegativeIds(Exception):
 def _first_node_is_negative(path: str, name: str) -> bool:
     # osmium sorts negative ids before positive ones: a sorted file with any starts with one
     try:
-        with _closing_orphaned_descriptors(path):
-            for obj in osmium.FileProcessor(path, osmium.osm.NODE):
-                return bool(obj.id < 0)
+        for obj in osmium.FileProcessor(path, osmium.osm.NODE):
+            return bool(obj.id < 0)
     except RuntimeError as exc:
         raise OsmParseError(f"cannot read PBF: {exc}", source=name) from None
     return False
@@ -308,61 +327,60 @@ def _scan_filtered(clipper: Clipper, path: str, name: str, history: bool) -> Non
     index = osmium.index.create_map("sparse_mem_array")
     node_keys = _wanted_keys(clipper, "node")
     try:
-        with _closing_orphaned_descriptors(path):
-            # Pass 1a, nodes: every location goes into osmium's index; Python sees only the nodes
-            # carrying a key some selector asks for.
-            nodes = osmium.FileProcessor(path, osmium.osm.NODE).with_locations(index)  # type: ignore[arg-type]  # a LocationTable is a storage too
-            # no node selector: a filter on an impossible key lets no node through to Python
-            nodes.with_filter(osmium.filter.KeyFilter(*(node_keys or ["\x00"])))
-            ids: list[int] = []
-            lats: list[float] = []
-            lons: list[float] = []
-            selected: list[bool] = []
-            selection = clipper.selection
-            obj: Any
-            for obj in nodes:
+        # Pass 1a, nodes: every location goes into osmium's index; Python sees only the nodes
+        # carrying a key some selector asks for.
+        nodes = osmium.FileProcessor(path, osmium.osm.NODE).with_locations(index)  # type: ignore[arg-type]  # a LocationTable is a storage too
+        # no node selector: a filter on an impossible key lets no node through to Python
+        nodes.with_filter(osmium.filter.KeyFilter(*(node_keys or ["\x00"])))
+        ids: list[int] = []
+        lats: list[float] = []
+        lons: list[float] = []
+        selected: list[bool] = []
+        selection = clipper.selection
+        obj: Any
+        for obj in nodes:
+            if convert.skipped(obj):
+                continue
+            if obj.id < 0:
+                raise _NegativeIds
+            loc = obj.location
+            if not loc.valid():
+                raise OsmParseError(f"node {obj.id} has an invalid location", source=name)
+            ids.append(obj.id)
+            lats.append(loc.lat)
+            lons.append(loc.lon)
+            selected.append(_selects(obj.tags, selection, "node"))
+        clipper.add_nodes(ids, lats, lons, selected)
+        # the nodes Python never saw count as read too (ClipStats.nodes_in is every node)
+        clipper.count_nodes(index.used_memory() // _SPARSE_ENTRY_BYTES - len(ids) - convert.deleted)
+
+        # Pass 1b, ways and relations, with their nodes' locations filled in by osmium (which reads
+        # the nodes again in C++ and drops them before Python).
+        ways = osmium.FileProcessor(path).with_locations()
+        ways.with_filter(osmium.filter.EntityFilter(osmium.osm.WAY | osmium.osm.RELATION))
+        factory = osmium.geom.WKBFactory()
+        for obj in ways:
+            if obj.is_way():
                 if convert.skipped(obj):
                     continue
-                if obj.id < 0:
-                    raise _NegativeIds
-                loc = obj.location
-                if not loc.valid():
-                    raise OsmParseError(f"node {obj.id} has an invalid location", source=name)
-                ids.append(obj.id)
-                lats.append(loc.lat)
-                lons.append(loc.lon)
-                selected.append(_selects(obj.tags, selection, "node"))
-            clipper.add_nodes(ids, lats, lons, selected)
-            # the nodes Python never saw count as read too (ClipStats.nodes_in is every node)
-            clipper.count_nodes(index.used_memory() // _SPARSE_ENTRY_BYTES - len(ids) - convert.deleted)
-
-            # Pass 1b, ways and relations, with their nodes' locations filled in by osmium (which reads
-            # the nodes again in C++ and drops them before Python).
-            ways = osmium.FileProcessor(path).with_locations()
-            ways.with_filter(osmium.filter.EntityFilter(osmium.osm.WAY | osmium.osm.RELATION))
-            factory = osmium.geom.WKBFactory()
-            for obj in ways:
-                if obj.is_way():
-                    if convert.skipped(obj):
-                        continue
-                    inside = _way_inside(factory, obj, area, index, ways.node_location_storage)
-                    if inside is None:  # no node in the area: the way is dropped whatever its tags
-                        clipper.count_outside_way(selected=_selects(obj.tags, clipper.selection, "way"))
-                        continue
-                    way = convert.way(obj)
-                    assert way is not None
-                    clipper.add_inside_nodes(ref for ref, ok in zip(way.nodes, inside, strict=True) if ok)
-                    clipper.scan_way(way)
-                elif obj.is_relation():
-                    if not _selects(obj.tags, clipper.selection, "relation"):
-                        if not convert.skipped(obj):
-                            clipper.count_unselected_relation()
-                        continue
-                    relation = convert.relation(obj)
-                    if relation is not None:
-                        _mark_inside_members(clipper, area, index, relation)
-                        clipper.scan_relation(relation)
-            clipper.finish()
+                inside = _way_inside(factory, obj, area, index, ways.node_location_storage)
+                if inside is None:  # no node in the area: the way is dropped whatever its tags
+                    clipper.count_outside_way(selected=_selects(obj.tags, clipper.selection, "way"))
+                    continue
+                way = convert.way(obj)
+                assert way is not None
+                clipper.add_inside_nodes(ref for ref, ok in zip(way.nodes, inside, strict=True) if ok)
+                clipper.scan_way(way)
+            elif obj.is_relation():
+                if not _selects(obj.tags, clipper.selection, "relation"):
+                    if not convert.skipped(obj):
+                        clipper.count_unselected_relation()
+                    continue
+                relation = convert.relation(obj)
+                if relation is not None:
+                    _mark_inside_members(clipper, area, index, relation)
+                    clipper.scan_relation(relation)
+        clipper.finish()
     except RuntimeError as exc:
         raise OsmParseError(f"cannot read PBF: {exc}", source=name) from None
 
@@ -478,22 +496,21 @@ def output_pbf(clipper: Clipper, path: str, *, name: str) -> Iterator[Element]:
     convert = _Converter(name, current_limits(), history=_read_header(path, name)[1])
     wanted = clipper.kept_node_ids()
     try:
-        with _closing_orphaned_descriptors(path):
-            if wanted:
-                nodes = osmium.FileProcessor(path, osmium.osm.NODE)
-                # osmium's IdFilter takes unsigned ids, and its bit set costs 4 MiB per 2^25 ids of
-                # range touched (OSM's node ids span ~400 such ranges): with negative ids, or when
-                # the set would pass _ID_FILTER_MAX_BYTES, Python looks at every node instead
-                in_python = min(wanted) < 0 or _id_filter_bytes(wanted) > _ID_FILTER_MAX_BYTES
-                if not in_python:
-                    nodes.with_filter(osmium.filter.IdFilter(wanted))
-                for obj in nodes:
-                    if in_python and obj.id not in wanted:
-                        continue
-                    node = convert.node(obj)
-                    if node is not None:
-                        clipper.stats.nodes_kept += 1
-                        yield node
+        if wanted:
+            nodes = osmium.FileProcessor(path, osmium.osm.NODE)
+            # osmium's IdFilter takes unsigned ids, and its bit set costs 4 MiB per 2^25 ids of
+            # range touched (OSM's node ids span ~400 such ranges): with negative ids, or when
+            # the set would pass _ID_FILTER_MAX_BYTES, Python looks at every node instead
+            in_python = min(wanted) < 0 or _id_filter_bytes(wanted) > _ID_FILTER_MAX_BYTES
+            if not in_python:
+                nodes.with_filter(osmium.filter.IdFilter(wanted))
+            for obj in nodes:
+                if in_python and obj.id not in wanted:
+                    continue
+                node = convert.node(obj)
+                if node is not None:
+                    clipper.stats.nodes_kept += 1
+                    yield node
     except RuntimeError as exc:
         raise OsmParseError(f"cannot read PBF: {exc}", source=name) from None
     yield from clipper.kept_ways_and_relations()

@@ -22,6 +22,8 @@ from __future__ import annotations
 import argparse
 import logging
 import multiprocessing
+import os
+import pickle
 import random
 import sys
 import time
@@ -55,6 +57,12 @@ def _target(name: str) -> Target:
     return _TARGETS[name]
 
 
+#: Inputs per child process for the parsers that leak a descriptor per bad input (libosmium):
+#: the run would otherwise end in "too many open files" after a few ten thousand inputs.
+_CHILD_BATCH = 5_000
+_PROGRESS_EVERY = 50_000
+
+
 def fuzz(job: tuple[str, int, int, int]) -> tuple[str, int, float, Counter[str], dict[str, bytes]]:
     """Run ``count`` inputs of one parser; what escaped, by type, with the first input of each."""
     name, seed, part, count = job
@@ -63,12 +71,39 @@ def fuzz(job: tuple[str, int, int, int]) -> tuple[str, int, float, Counter[str],
     rng = random.Random(f"{seed}:{name}:{part}")
     escaped: Counter[str] = Counter()
     first: dict[str, bytes] = {}
+    cpu = 0.0
+    done = 0
+    batch = _CHILD_BATCH if target.leaks_descriptors else _PROGRESS_EVERY
+    while done < count:
+        inputs = [_next_input(rng, target, i) for i in range(done, min(count, done + batch))]
+        seconds, kinds, firsts = (_in_child if target.leaks_descriptors else _run_inputs)(name, inputs)
+        cpu += seconds
+        escaped += kinds
+        for kind, data in firsts.items():
+            first.setdefault(kind, data)
+        before, done = done, done + len(inputs)
+        if done // _PROGRESS_EVERY > before // _PROGRESS_EVERY:  # so a run cut short says how far it got
+            print(
+                f"  {name}[{part}]: {done:,} inputs, {done / max(cpu, 1e-9):,.0f}/s, {sum(escaped.values())} escaped",
+                file=sys.stderr,
+                flush=True,
+            )
+    return name, count, cpu, escaped, first
+
+
+def _next_input(rng: random.Random, target: Target, i: int) -> bytes:
+    if i % 10 == 9:
+        return rng.randbytes(rng.randint(0, 256))
+    return mutate(rng, rng.choice(target.seeds), corpus=target.seeds)
+
+
+def _run_inputs(name: str, inputs: list[bytes]) -> tuple[float, Counter[str], dict[str, bytes]]:
+    """CPU seconds, escaped exceptions by type, and the first input of each type."""
+    target = _target(name)
+    escaped: Counter[str] = Counter()
+    first: dict[str, bytes] = {}
     t0 = time.process_time()
-    for i in range(count):
-        if i % 10 == 9:
-            data = rng.randbytes(rng.randint(0, 256))
-        else:
-            data = mutate(rng, rng.choice(target.seeds), corpus=target.seeds)
+    for data in inputs:
         exc = check(target, data)
         if exc is not None:
             kind = type(exc).__name__
@@ -76,14 +111,30 @@ def fuzz(job: tuple[str, int, int, int]) -> tuple[str, int, float, Counter[str],
                 first[kind] = data
                 print(f"  {name}: {kind}: {str(exc)[:120]}", file=sys.stderr, flush=True)
             escaped[kind] += 1
-        if (i + 1) % 50_000 == 0:  # progress, so a run cut short still says how far it got
-            seconds = time.process_time() - t0
-            print(
-                f"  {name}[{part}]: {i + 1:,} inputs, {(i + 1) / seconds:,.0f}/s, {sum(escaped.values())} escaped",
-                file=sys.stderr,
-                flush=True,
-            )
-    return name, count, time.process_time() - t0, escaped, first
+    return time.process_time() - t0, escaped, first
+
+
+def _in_child(name: str, inputs: list[bytes]) -> tuple[float, Counter[str], dict[str, bytes]]:
+    """:func:`_run_inputs` in a forked child (``os.fork``: a pool's workers may not start
+    processes), so what the parser leaks ends with it; a child that dies is reported as such."""
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child
+        try:
+            os.close(read)
+            with os.fdopen(write, "wb") as out:
+                pickle.dump(_run_inputs(name, inputs), out)
+        finally:
+            os._exit(0)
+    os.close(write)
+    with os.fdopen(read, "rb") as pipe:
+        data = pipe.read()
+    _, status = os.waitpid(pid, 0)
+    if not data:
+        print(f"  {name}: the child process died (wait status {status})", file=sys.stderr, flush=True)
+        return 0.0, Counter({"ChildDied": len(inputs)}), {"ChildDied": inputs[0]}
+    result: tuple[float, Counter[str], dict[str, bytes]] = pickle.loads(data)
+    return result
 
 
 def replay(paths: list[Path]) -> int:

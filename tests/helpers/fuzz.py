@@ -50,6 +50,9 @@ class Target:
     seeds: tuple[bytes, ...]
     parse: Callable[[bytes], object]
     may_raise: bool = True  # False: a device codec, which never raises on input
+    #: libosmium leaves a descriptor open per file it fails to read past the header: a long
+    #: run of this parser goes in batches of child processes (tests/benchmarks/fuzz_parsers.py)
+    leaks_descriptors: bool = False
 
 
 def _spooled(suffix: str, data: bytes, fn: Callable[[Path], object]) -> object:
@@ -145,8 +148,8 @@ def targets() -> list[Target]:
     robot = b"geometry:\n  track_width: 0.71\n  width: 0.76\n"
     return [
         Target("osm-xml", (_small_osm(), _head(DATA / "osm" / "monaco.osm.gz")), lambda d: read_osm(io.BytesIO(d))),
-        Target("osm-pbf", (_pbf_seed(),), lambda d: _spooled(".osm.pbf", d, read_osm)),
-        Target("osm-pbf-clip", (_pbf_seed(),), lambda d: _spooled(".osm.pbf", d, _clip_pbf)),
+        Target("osm-pbf", (_pbf_seed(),), lambda d: _spooled(".osm.pbf", d, read_osm), leaks_descriptors=True),
+        Target("osm-pbf-clip", (_pbf_seed(),), lambda d: _spooled(".osm.pbf", d, _clip_pbf), leaks_descriptors=True),
         Target("nav", (nav[:8192], nav[-4096:]), lambda d: read_nav(io.BytesIO(d), name="fuzz.nav")),
         Target("adr", (adr[:4096],), lambda d: parse_adr(d.decode("utf-8", "replace"), source="fuzz.adr")),
         Target("users-xml", (users,), lambda d: _spooled(".xml", d, load_profiles)),
