@@ -26,10 +26,13 @@ from sgd.devices.nmea import NmeaCodec
 from sgd.devices.touch import TouchCodec
 from sgd.errors import SgdError
 from sgd.fileio import load_yaml
+from sgd.geo import BBox
 from sgd.map.addresses import parse_adr
 from sgd.map.navfile import read_nav
 from sgd.map.overlay import overlay_from_yaml
+from sgd.osm.extract import Clipper, Selection
 from sgd.osm.io import read_osm
+from sgd.osm.pbf import output_pbf, scan_pbf
 from sgd.robot.params import robot_from_dict
 from sgd.routing.profiles import load_profiles
 from sgd.server.protocol import decode_request, mode_of
@@ -47,6 +50,9 @@ class Target:
     seeds: tuple[bytes, ...]
     parse: Callable[[bytes], object]
     may_raise: bool = True  # False: a device codec, which never raises on input
+    #: libosmium leaves a descriptor open per file it fails to read past the header: a long
+    #: run of this parser goes in batches of child processes (tests/benchmarks/fuzz_parsers.py)
+    leaks_descriptors: bool = False
 
 
 def _spooled(suffix: str, data: bytes, fn: Callable[[Path], object]) -> object:
@@ -83,6 +89,13 @@ def _codec(make: Callable[[], object]) -> Callable[[bytes], object]:
         return out
 
     return parse
+
+
+def _clip_pbf(path: Path) -> object:
+    """``sgd fetch --source X.osm.pbf --bbox …``'s path: osmium's filters, then the kept elements."""
+    clipper = Clipper(BBox(53.55, 10.02, 53.56, 10.03), Selection())
+    scan_pbf(clipper, str(path), name=path.name)
+    return list(output_pbf(clipper, str(path), name=path.name))
 
 
 def _request(data: bytes) -> object:
@@ -135,7 +148,8 @@ def targets() -> list[Target]:
     robot = b"geometry:\n  track_width: 0.71\n  width: 0.76\n"
     return [
         Target("osm-xml", (_small_osm(), _head(DATA / "osm" / "monaco.osm.gz")), lambda d: read_osm(io.BytesIO(d))),
-        Target("osm-pbf", (_pbf_seed(),), lambda d: _spooled(".osm.pbf", d, read_osm)),
+        Target("osm-pbf", (_pbf_seed(),), lambda d: _spooled(".osm.pbf", d, read_osm), leaks_descriptors=True),
+        Target("osm-pbf-clip", (_pbf_seed(),), lambda d: _spooled(".osm.pbf", d, _clip_pbf), leaks_descriptors=True),
         Target("nav", (nav[:8192], nav[-4096:]), lambda d: read_nav(io.BytesIO(d), name="fuzz.nav")),
         Target("adr", (adr[:4096],), lambda d: parse_adr(d.decode("utf-8", "replace"), source="fuzz.adr")),
         Target("users-xml", (users,), lambda d: _spooled(".xml", d, load_profiles)),
