@@ -54,6 +54,14 @@ the localisation (an error of the map position cannot hide an obstacle in front 
 robot), and it bends with the path. Turning on the spot is allowed only while nothing is
 within the circle the robot's front corners sweep (plus ``sweep_margin``).
 
+**What left the view.** The lidar at the front does not see the body's sides back to the rear
+axle. The layer's :class:`~sgd.drive.echomemory.EchoMemory` keeps the echoes of the last seconds
+in the odom frame and sweeps the footprint along the commanded circle (and through a turn on the
+spot) against those the latest scan did not see: the speed is capped to stop before the body
+comes within the corridor's margin (plus the echo's drift slack) of one, a turn towards one is
+refused; after a fault or a pose jump no turn on the spot until the robot has driven on a metre.
+What the scan sees now is judged as above (S-2), unchanged.
+
 **The speed near an obstacle.** With d the distance from the lidar along the corridor and
 d_stop = safety distance + ``stop_margin``: stop when d ≤ d_stop; below 10 m the speed is
 at most v_ref·(c + (1 − c)·(d − d_stop)/(10 − d_stop)) — falling from the walking speed at
