@@ -9,7 +9,7 @@ footway's end lies on the outline there: before issue 16's door approach the lid
 robot 1.3 m from the wall, 2.2–2.8 m short). Each drive starts 12–13 m before the door, on
 the route; the README route's door is driven twice, without and with the map's landmarks (with
 them it re-plans twice and passes bollard 28 beside its body, out of the lidar's view: the echo
-memory, sgd.drive.echomemory, keeps it off; about 40 s of CPU) (the whole drive takes ten minutes on a busy machine; tests/benchmarks/validate_drive.py
+memory, sgd.drive.echomemory, keeps it off; about 50 s of CPU) (the whole drive takes ten minutes on a busy machine; tests/benchmarks/validate_drive.py
 drives it from the start).
 """
 
