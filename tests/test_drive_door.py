@@ -7,10 +7,10 @@ ends at (the facade beside the footway, 1.0 m to the right of its end), and the 
 inner corner of the campus outline that a re-plan on the way took in the whole drive (the
 footway's end lies on the outline there: before issue 16's door approach the lidar held the
 robot 1.3 m from the wall, 2.2–2.8 m short). Each drive starts 12–13 m before the door, on
-the route; the README route's door is driven twice, without and with the map's landmarks (with
-them it re-plans twice and passes bollard 28 beside its body, out of the lidar's view: the echo
-memory, sgd.drive.echomemory, keeps it off; about 50 s of CPU) (the whole drive takes ten minutes on a busy machine; tests/benchmarks/validate_drive.py
-drives it from the start).
+the route (the whole drive takes ten minutes on a busy machine; tests/benchmarks/validate_drive.py
+drives it from the start). The README route's door is driven twice, without and with the map's
+landmarks: with them it re-plans twice and passes bollard 28 beside its body, out of the lidar's
+view, which the echo memory (sgd.drive.echomemory) keeps it off — about 50 s of CPU.
 """
 
 from __future__ import annotations
