@@ -20,7 +20,12 @@ from typer.core import TyperGroup
 
 from sgd.errors import SgdError
 
+from .coercion import install_plain_coercion
 from .common import configure_logging
+
+# typer converts each option value through pydantic, ≈ 150 ms of CPU at the start of every
+# command that takes one (sgd route: 0.65 s in all); plain values skip it (sgd_cli.coercion).
+install_plain_coercion()
 
 #: Every command's context: ``-h`` as well as ``--help``; help as wide as the terminal up to 120 columns.
 CONTEXT_SETTINGS: dict[str, Any] = {"help_option_names": ["-h", "--help"], "max_content_width": 120}
