@@ -112,10 +112,12 @@ def _path_converter(descriptor: TypeDescriptor) -> Converter:
     info = descriptor.parameter_info
 
     def convert(value: Any, param: Any, ctx: Any) -> Any:
-        if type(value) is not str or not value:
+        # typer turns a text into a Path with pydantic, then checks it; a Path it checks as it is
+        if type(value) is str and value:
+            value = Path(value)
+        if not isinstance(value, Path):
             raise _NotPlain(value)
-        # typer turns the text into a Path with pydantic, then checks it; a Path it checks as it is
-        return coerce_cli_path(Path(value), info, path_type=Path, param=param, ctx=ctx)
+        return coerce_cli_path(value, info, path_type=Path, param=param, ctx=ctx)
 
     return convert
 

@@ -13,6 +13,7 @@ key named (``profiles/x.yaml: surface.gravel: must be a positive number``).
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
 import json
 import math
@@ -381,16 +382,25 @@ def _crossing_costs(raw: Any, where: str) -> CrossingCosts:
 
 
 def _check_direction_term(rk: RightKeeping, where: str) -> None:
+    worst_phi, worst_value = _direction_minimum(rk.a, rk.b, rk.c)
+    if worst_value <= 0.05:
+        raise ProfileError(
+            f"{where}right_keeping: a={rk.a}, b={rk.b}, c={rk.c} make the direction factor "
+            f"{worst_value:.3f} at φ={worst_phi:.2f} rad; it must stay above 0.05"
+        )
+
+
+# Once per (a, b, c): the shipped profiles share one direction term, and the 20001-point check
+# cost ≈ 2.5 ms per profile, 15 ms of every `sgd route` (six profiles).
+@functools.lru_cache(maxsize=64)
+def _direction_minimum(a: float, b: float, c: float) -> tuple[float, float]:
+    """(φ, c_r(φ)) where the direction factor is smallest on a 20001-point grid over [−π, π]."""
     import numpy as np
 
     phi = np.linspace(-math.pi, math.pi, 20001)
-    values = direction_factor(phi, rk)
+    values = direction_factor(phi, RightKeeping(a=a, b=b, c=c))
     worst = int(np.argmin(values))
-    if values[worst] <= 0.05:
-        raise ProfileError(
-            f"{where}right_keeping: a={rk.a}, b={rk.b}, c={rk.c} make the direction factor "
-            f"{values[worst]:.3f} at φ={phi[worst]:.2f} rad; it must stay above 0.05"
-        )
+    return float(phi[worst]), float(values[worst])
 
 
 # -- loading ----------------------------------------------------------------------------------

@@ -216,7 +216,9 @@ class LocalPolynomial:
         n = lat.shape[0]
         if n < 20:
             return None
-        pick = np.unique(np.linspace(0, n - 1, min(samples, n)).astype(np.int64))
+        pick = np.linspace(0, n - 1, min(samples, n)).astype(np.int64)
+        # np.unique of these ascending indices, without its np.ma import (≈ 30 ms of every sgd route)
+        pick = pick[np.concatenate(([True], pick[1:] != pick[:-1]))]
         la, lo = np.asarray(lat[pick], dtype=np.float64), np.asarray(lon[pick], dtype=np.float64)
         centre = (float(la.mean()), float(lo.mean()))
         scale = (max(float(np.ptp(la)), 1e-9), max(float(np.ptp(lo)), 1e-9))
