@@ -78,9 +78,7 @@ def _int_converter(low: float | None, high: float | None) -> Converter:
 
 def _float_converter(low: float | None, high: float | None) -> Converter:
     def convert(value: Any, param: Any, ctx: Any) -> Any:
-        if type(value) is str and _PLAIN_FLOAT.fullmatch(value):
-            value = float(value)
-        elif type(value) is int:
+        if (type(value) is str and _PLAIN_FLOAT.fullmatch(value)) or type(value) is int:
             value = float(value)
         if type(value) is not float:
             raise _NotPlain(value)
@@ -188,4 +186,4 @@ def install_plain_coercion() -> None:
     One hook on the class, not one per parameter: typer makes the ``-h/--help`` option of a
     command only while it parses, and the subcommands of a group on demand.
     """
-    _TyperParameter.get_runtime_param = _plain_first_runtime_param  # type: ignore[method-assign]
+    _TyperParameter.get_runtime_param = _plain_first_runtime_param  # type: ignore[method-assign,assignment]

@@ -13,7 +13,6 @@ Data goes to stdout (or ``-o``), messages and progress to stderr.
 from __future__ import annotations
 
 import io
-import json
 import logging
 import os
 import signal
@@ -26,8 +25,6 @@ from typing import Annotated, Any
 
 import typer
 from typer.core import TyperGroup
-
-from sgd.fileio import atomic_output
 
 __all__ = [
     "AddressesOption",
@@ -125,6 +122,10 @@ def message(text: str) -> None:
 
 
 def _write(data: bytes, output: str | os.PathLike[str] | None) -> None:
+    # sgd.fileio (gzip, bz2, tempfile, the input limits) and json here, not at the top: `sgd --help`
+    # writes no data, and they were 7-20 ms of its ≈ 0.15 s CPU (python -X importtime, loaded machine)
+    from sgd.fileio import atomic_output
+
     with atomic_output(output) as out:
         out.write(data)
 
@@ -136,6 +137,8 @@ def emit_bytes(data: bytes, output: str | os.PathLike[str] | None) -> None:
 
 def emit_json(obj: Any, output: str | os.PathLike[str] | None) -> None:
     """Write a JSON document (UTF-8, indented, newline-terminated)."""
+    import json  # not at the top: see _write
+
     text = json.dumps(obj, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
     _write(text.encode("utf-8"), output)
 

@@ -40,6 +40,9 @@ class LazyCommand:
     attribute: str
     short_help: str
     no_args_is_help: bool = False
+    #: One OpenBLAS thread (``OPENBLAS_NUM_THREADS=1`` unless set): a command whose numpy work is
+    #: no matrix big enough for BLAS threads should not start (and spin) one per core.
+    one_blas_thread: bool = False
 
 
 # Only subcommands that work are registered (``sgd --help`` lists exactly these, in this order).
@@ -67,6 +70,10 @@ COMMANDS: dict[str, LazyCommand] = {
         "route",
         "Plan a route that suits the user: surfaces, kinds of way, slopes, kerbs, steps; keeps right.",
         no_args_is_help=True,
+        # numpy's OpenBLAS thread costs ≈ 85 ms CPU and 150 ms wall of a 0.5 s route on the embedded
+        # park (2 cores, loaded; tests/benchmarks/bench_cli_startup.py); the route's one least-squares
+        # fit is a 512 × 10 matrix
+        one_blas_thread=True,
     ),
     "serve": LazyCommand(
         ".serve", "serve", "Serve routes and shared obstacles to robots: one JSON object per line over TCP."
@@ -151,6 +158,8 @@ def load_command(name: str) -> Any:
     entry = COMMANDS.get(name)
     if entry is None:
         return None
+    if entry.one_blas_thread:
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # read when numpy is first imported
     target = getattr(importlib.import_module(entry.module, __package__), entry.attribute)
     if isinstance(target, typer.Typer):
         command = typer.main.get_command(target)

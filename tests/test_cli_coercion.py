@@ -9,12 +9,11 @@ from typing import Any
 
 import pytest
 import typer
+from sgd_cli.coercion import PlainRuntimeParam, plain_converter
+from sgd_cli.main import COMMANDS, app, load_command
 from typer._click import Context
 from typer._coercion import build_runtime_param
 from typer._typing import is_literal_type, literal_values
-
-from sgd_cli.coercion import PlainRuntimeParam, plain_converter
-from sgd_cli.main import COMMANDS, app, load_command
 
 TEXTS = ["", "abc", " a b ", "-", "Berliner Tor 21", "ü", "None"]
 INTS = [0, 3, -1, True, 2.0, "0", "7", "007", "-3", "+3", " 4", "4 ", "1_000", "1e3", "abc", "", "65535", "65536"]
@@ -59,7 +58,8 @@ def _samples(annotation: Any) -> list[Any]:
     elif item is bool:
         values = [True, False, "true", "", 1]
     else:
-        values = {int: INTS, float: FLOATS, str: TEXTS, Path: PATHS}[item]
+        by_type: dict[Any, list[Any]] = {int: INTS, float: FLOATS, str: TEXTS, Path: PATHS}
+        values = by_type[item]
     if item is not annotation:  # a list: several, one, none
         return [tuple(values[:3]), (values[-1],), (), [values[1]]]
     return values
@@ -86,7 +86,10 @@ def test_plain_conversion_is_typers_conversion(where: str, command: Any, param: 
     convert = plain_converter(descriptor)
     assert convert is not None
     plain = PlainRuntimeParam(
-        parameter_info=descriptor.parameter_info, annotation=descriptor.annotation, descriptor=descriptor, convert=convert
+        parameter_info=descriptor.parameter_info,
+        annotation=descriptor.annotation,
+        descriptor=descriptor,
+        convert=convert,
     )
     typers = build_runtime_param(descriptor)
     ctx = Context(command, info_name=where.split()[-1])

@@ -121,11 +121,17 @@ def _imported(*argv: str, cwd: Path) -> set[str]:
 def test_sgd_help_imports_no_command_and_route_only_what_it_uses(tmp_path: Path) -> None:
     help_modules = _imported("--help", cwd=tmp_path)
     assert "sgd_cli.main" in help_modules
-    assert not {m for m in help_modules if m.startswith("sgd_cli.") and m not in ("sgd_cli.main", "sgd_cli.common")}
+    assert not {
+        m
+        for m in help_modules
+        if m.startswith("sgd_cli.") and m not in ("sgd_cli.main", "sgd_cli.common", "sgd_cli.coercion")
+    }
     assert not {m for m in help_modules if m.split(".")[0] in ("rich", "pydantic", "numpy")}
     route_modules = _imported("route", "Berliner Tor 21", "--from", PARK_START, cwd=tmp_path)
     assert "sgd.routing.router" in route_modules
     unused = ("sgd.server.service", "sgd.drive", "sgd.sim", "sgd.robotlog", "matplotlib", "sgd_cli.drive", "rich")
+    # typer's pydantic conversion (≈ 150 ms) is skipped for plain values (sgd_cli.coercion), and np.ma
+    unused += ("pydantic", "numpy.ma")
     assert not {m for m in route_modules if m.startswith(unused)}
 
 
