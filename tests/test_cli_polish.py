@@ -131,8 +131,8 @@ def test_sgd_help_imports_no_command_and_route_only_what_it_uses(tmp_path: Path)
     assert "sgd.routing.router" in route_modules
     unused = ("sgd.server.service", "sgd.drive", "sgd.sim", "sgd.robotlog", "matplotlib", "sgd_cli.drive", "rich")
     # typer's pydantic conversion (≈ 150 ms) is skipped for plain values (sgd_cli.coercion), and np.ma
-    unused += ("pydantic", "numpy.ma")
-    assert not {m for m in route_modules if m.startswith(unused)}
+    unused += ("pydantic", "numpy.ma.")
+    assert not {m for m in route_modules if m.startswith(unused) or m == "numpy.ma"}
 
 
 def test_german_instructions_write_a_decimal_comma(run_sgd) -> None:
