@@ -17,8 +17,9 @@ from typer._typing import is_literal_type, literal_values
 
 TEXTS = ["", "abc", " a b ", "-", "Berliner Tor 21", "ü", "None"]
 INTS = [0, 3, -1, True, 2.0, "0", "7", "007", "-3", "+3", " 4", "4 ", "1_000", "1e3", "abc", "", "65535", "65536"]
+INTS += ["-0", "1.5", "１２"]
 FLOATS = [5.0, 5, 0, -1.0, True, "5", "5.0", "0.001", "0.0001", "0.01", "-1", "1e-3", "inf", "nan", ".5", "5.", "1_0"]
-FLOATS += ["abc", "", " 2", "00.5", "123456789012345.5"]
+FLOATS += ["abc", "", " 2", "00.5", "123456789012345.5", "-0", "-0.0", "0.1", "２.５"]
 PATHS = ["", "a.osm", " x ", "-", "~/map.npz", "/nonexistent/x.nav", ".", "dir/", Path("p.yaml")]
 
 
