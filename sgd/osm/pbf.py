@@ -57,11 +57,20 @@ def read_pbf_header(path: str, *, name: str) -> OsmHeader:
 
 
 def _read_header(path: str, name: str) -> tuple[OsmHeader, bool]:
-    """The header, and whether the file is a history file (may hold deleted objects)."""
+    """The header, and whether the file is a history file (may hold deleted objects).
+
+    Decoded from the file's first blob in memory, not from the file: libosmium (2.23, pyosmium
+    4.3) leaves a file's descriptor open when it cannot decode it, and a file that is not PBF
+    at all (the commonest bad input) fails at its header. Descriptors leak still where a
+    later blob is bad (one per such file; docs/hardening.md).
+    """
     try:
-        reader = osmium.io.Reader(path, osmium.osm.osm_entity_bits.NOTHING)
-        pbf_header = reader.header()
-        reader.close()
+        buffer = osmium.io.FileBuffer(_first_blob(path), "pbf")
+        reader = osmium.io.Reader(buffer, osmium.osm.osm_entity_bits.NOTHING)
+        try:
+            pbf_header = reader.header()
+        finally:
+            reader.close()
     except RuntimeError as exc:
         raise OsmParseError(f"cannot read PBF: {exc}", source=name) from None
     header = OsmHeader(attrs={"version": "0.6"})
@@ -72,6 +81,63 @@ def _read_header(path: str, name: str) -> tuple[OsmHeader, bool]:
     if box.valid():
         header.bounds = Bounds(box.bottom_left.lat, box.bottom_left.lon, box.top_right.lat, box.top_right.lon)
     return header, bool(pbf_header.has_multiple_object_versions)
+
+
+#: The PBF format's limits: a BlobHeader below 64 KiB, a Blob below 32 MiB.
+_MAX_BLOB_HEADER = 64 << 10
+_MAX_BLOB = 32 << 20
+
+
+def _first_blob(path: str) -> bytes:
+    """The bytes of a PBF file's first blob (its header), framed by the BlobHeader's ``datasize``.
+
+    Where the framing cannot be read, the first 64 KiB, for osmium to name the problem.
+    """
+    with open(path, "rb") as file:
+        head = file.read(4 + _MAX_BLOB_HEADER)
+        size = int.from_bytes(head[:4], "big")
+        datasize = _blob_header_datasize(head[4 : 4 + size]) if 0 < size <= _MAX_BLOB_HEADER else None
+        if datasize is None or not 0 <= datasize <= _MAX_BLOB:
+            return head
+        end = 4 + size + datasize
+        return head[:end] if end <= len(head) else head + file.read(end - len(head))
+
+
+def _blob_header_datasize(data: bytes) -> int | None:
+    """Field 3 (``datasize``, a varint) of a BlobHeader message; None where it is not there."""
+    at = 0
+    while at < len(data):
+        key, at = _varint(data, at)
+        if key is None:
+            return None
+        field, wire = key >> 3, key & 7
+        if wire == 0:
+            value, at = _varint(data, at)
+            if value is None:
+                return None
+            if field == 3:
+                return value
+        elif wire == 2:
+            length, at = _varint(data, at)
+            if length is None:
+                return None
+            at += length
+        else:
+            return None
+    return None
+
+
+def _varint(data: bytes, at: int) -> tuple[int | None, int]:
+    """A protobuf varint at ``at``: its value (None if cut off or too long) and the next offset."""
+    value = shift = 0
+    while at < len(data) and shift < 64:
+        byte = data[at]
+        at += 1
+        value |= (byte & 0x7F) << shift
+        if not byte & 0x80:
+            return value, at
+        shift += 7
+    return None, at
 
 
 class _Converter:
@@ -230,7 +296,7 @@ def scan_pbf(clipper: Clipper, path: str, *, name: str) -> OsmHeader:
     if clipper.selection.everything:
         raise ValueError("clipper: scan_pbf needs a selection; for everything use Clipper.scan(iter_pbf(...))")
     header, history = _read_header(path, name)
-    if not _first_node_is_negative(path):
+    if not _first_node_is_negative(path, name):
         try:
             _scan_filtered(clipper, path, name, history)
             return header
@@ -245,10 +311,13 @@ class _NegativeIds(Exception):
     """The file has nodes with negative ids, which osmium's location index cannot hold."""
 
 
-def _first_node_is_negative(path: str) -> bool:
+def _first_node_is_negative(path: str, name: str) -> bool:
     # osmium sorts negative ids before positive ones: a sorted file with any starts with one
-    for obj in osmium.FileProcessor(path, osmium.osm.NODE):
-        return bool(obj.id < 0)
+    try:
+        for obj in osmium.FileProcessor(path, osmium.osm.NODE):
+            return bool(obj.id < 0)
+    except RuntimeError as exc:
+        raise OsmParseError(f"cannot read PBF: {exc}", source=name) from None
     return False
 
 
