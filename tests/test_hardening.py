@@ -334,6 +334,19 @@ def test_yaml_alias_bombs_are_refused_in_every_file(tmp_path: Path) -> None:
         assert "bomb.yaml" in text and "aliases" in text and "x, x" not in text
 
 
+def test_a_profile_key_that_is_null_or_a_number_is_a_one_line_error(tmp_path: Path) -> None:
+    """Found by the fuzzer: ``&steps: impassable`` (an anchor where the key was) makes a null
+    key, and naming the first unknown key sorted None against strings (a TypeError)."""
+    from sgd.routing.profiles import load_profiles
+
+    default = (Path(__file__).parent.parent / "profiles" / "default.yaml").read_text(encoding="utf-8")
+    for section, key in (("limits", "  &steps: impassable"), ("right_keeping", "  1: 2"), (None, "~: 1")):
+        text = default.replace(f"{section}:", f"{section}:\n{key}", 1) if section else default + f"{key}\n"
+        path = tmp_path / "default.yaml"
+        path.write_text(text, encoding="utf-8")
+        assert "(not a name): unknown key" in _one_line_error(lambda: load_profiles(path))
+
+
 def test_yaml_depth_dates_and_huge_numbers_are_one_line_errors(tmp_path: Path) -> None:
     from sgd.map.overlay import read_overlay
     from sgd.routing.profiles import load_profiles

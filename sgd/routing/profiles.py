@@ -262,12 +262,18 @@ def _merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, An
     return merged
 
 
+def _first_key(keys: set[Any]) -> str:
+    """The first of some unknown keys, as a message names it (YAML keys may be null or numbers)."""
+    first = min(keys, key=str)
+    return first if isinstance(first, str) else f"{first!r} (not a name)"
+
+
 def _build(raw: Mapping[str, Any], source: str, *, strict: bool) -> Profile:
     """Validate a complete (already merged) profile mapping."""
     where = f"{source}: " if source else ""
     unknown = set(raw) - _TOP_KEYS
     if unknown:
-        raise ProfileError(f"{where}{sorted(unknown)[0]}: unknown key (known: {', '.join(sorted(_TOP_KEYS))})")
+        raise ProfileError(f"{where}{_first_key(unknown)}: unknown key (known: {', '.join(sorted(_TOP_KEYS))})")
     missing = [
         k
         for k in (
@@ -302,7 +308,7 @@ def _build(raw: Mapping[str, Any], source: str, *, strict: bool) -> Profile:
         raise ProfileError(f"{where}right_keeping: expected a mapping with a, b, c, right, left")
     bad = set(rk_raw) - _RIGHT_KEYS
     if bad:
-        raise ProfileError(f"{where}right_keeping.{sorted(bad)[0]}: unknown key (known: a, b, c, right, left)")
+        raise ProfileError(f"{where}right_keeping.{_first_key(bad)}: unknown key (known: a, b, c, right, left)")
     rk = RightKeeping(
         a=_number(rk_raw.get("a", 2.0), f"{where}right_keeping.a") or 0.0,
         b=_number(rk_raw.get("b", 3.0), f"{where}right_keeping.b") or 0.0,
@@ -316,7 +322,7 @@ def _build(raw: Mapping[str, Any], source: str, *, strict: bool) -> Profile:
         raise ProfileError(f"{where}limits: expected a mapping")
     bad = set(lim_raw) - _LIMIT_KEYS
     if bad:
-        raise ProfileError(f"{where}limits.{sorted(bad)[0]}: unknown key (known: {', '.join(sorted(_LIMIT_KEYS))})")
+        raise ProfileError(f"{where}limits.{_first_key(bad)}: unknown key (known: {', '.join(sorted(_LIMIT_KEYS))})")
     steps = lim_raw.get("steps", "impassable")
     if steps not in ("impassable", "allowed"):
         raise ProfileError(f"{where}limits.steps: must be 'impassable' or 'allowed', got {steps!r}")
