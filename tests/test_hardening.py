@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import bz2
+import functools
 import gzip
 import json
 import logging
@@ -344,7 +345,7 @@ def test_a_profile_key_that_is_null_or_a_number_is_a_one_line_error(tmp_path: Pa
         text = default.replace(f"{section}:", f"{section}:\n{key}", 1) if section else default + f"{key}\n"
         path = tmp_path / "default.yaml"
         path.write_text(text, encoding="utf-8")
-        assert "(not a name): unknown key" in _one_line_error(lambda path=path: load_profiles(path))
+        assert "(not a name): unknown key" in _one_line_error(functools.partial(load_profiles, path))
 
 
 def test_yaml_depth_dates_and_huge_numbers_are_one_line_errors(tmp_path: Path) -> None:
