@@ -51,7 +51,7 @@ from sgd.drive.announce import Announcement, Announcer
 from sgd.drive.battery import BatteryMonitor, BatteryRefusedError, TripCheck, check_trip, route_energy_wh
 from sgd.drive.clock import DriveClock
 from sgd.drive.crosscheck import CrossCheckConfig, SensorCrossCheck
-from sgd.drive.doorway import DoorRule, door_walls, footprint_distance, trim_to_door
+from sgd.drive.doorway import DoorRule, aim_at_door, door_walls, footprint_distance, trim_to_door
 from sgd.drive.ekf import Estimate, FilterConfig, Localizer, PoseMeasurement
 from sgd.drive.follow import FollowCommand, FollowerConfig, PathFollower
 from sgd.drive.gnsssky import SkyConfig, SkyMask
@@ -1089,9 +1089,23 @@ class Drive:
             # in front of the door is drawn against it (sgd.drive.doorway)
             dxy = self.frame.to_xy([float(door["lat"])], [float(door["lon"])])
             door_xy = (float(np.atleast_1d(dxy[0])[0]), float(np.atleast_1d(dxy[1])[0]))
+            rule = self.config.door
             walls = door_walls(self._landmarks, self.frame, door_xy)
             self.door = (door_xy, walls)
-            path = trim_to_door(path, walls, self.robot.geometry, clearance=self.config.door.goal_clearance)
+            # a way that runs into the door's wall beside the door: its last metres laid at the door
+            around = door_walls(self._landmarks, self.frame, door_xy, reach=rule.aim_lead + 2.0)
+            others = np.asarray([w for w in around if not any(np.allclose(w, v) for v in walls)]).reshape(-1, 4)
+            path = aim_at_door(
+                path,
+                door_xy,
+                walls,
+                self.robot.geometry,
+                clearance=rule.goal_clearance,
+                lead=rule.aim_lead,
+                max_angle_deg=rule.aim_max_deg,
+                others=others,
+            )
+            path = trim_to_door(path, walls, self.robot.geometry, clearance=rule.goal_clearance)
         # the gaps between mapped posts on the way: through the wide enough ones on their centre line
         # only posts at a gap the planner knows (the route's "gaps"): two bollards beside the way
         # are no gate to steer between

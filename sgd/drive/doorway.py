@@ -36,7 +36,15 @@ from sgd.errors import ParameterError
 from sgd.geo import LocalFrame, sample_segments
 from sgd.robot.params import Geometry
 
-__all__ = ["WALL_REACH_M", "DoorRule", "door_walls", "footprint_distance", "segment_distances", "trim_to_door"]
+__all__ = [
+    "WALL_REACH_M",
+    "DoorRule",
+    "aim_at_door",
+    "door_walls",
+    "footprint_distance",
+    "segment_distances",
+    "trim_to_door",
+]
 
 #: m: an outline side this close to the door point is the door's wall.
 WALL_REACH_M = 0.3
@@ -61,6 +69,10 @@ class DoorRule:
     goal_clearance
         m the footprint keeps from the door's wall at the trimmed goal (less than
         ``front_clearance``: the lidar, not the position estimate, places the robot).
+    aim_lead, aim_max_deg
+        A path that meets the door's wall head-on (its last ``aim_lead`` m within
+        ``aim_max_deg`` of the wall's normal) has its last ``aim_lead`` m laid straight at the
+        door (:func:`aim_at_door`).
     """
 
     approach: float = 4.0
@@ -70,6 +82,8 @@ class DoorRule:
     reach: float = 2.5
     front_clearance: float = 0.25
     goal_clearance: float = 0.10
+    aim_lead: float = 3.0
+    aim_max_deg: float = 45.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -80,6 +94,8 @@ class DoorRule:
             "reach",
             "front_clearance",
             "goal_clearance",
+            "aim_lead",
+            "aim_max_deg",
         ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -175,3 +191,101 @@ def trim_to_door(
                 return path
             return np.vstack([path[: k + 1], p[None, :]])
     return path
+
+
+def _footprint_clear(
+    path: NDArray[np.float64], cum: NDArray[np.float64], s: float, geometry: Geometry, pts: NDArray[np.float64]
+) -> float:
+    """m from the footprint at ``s`` m along the path, facing along it, to the nearest of ``pts``."""
+    k = int(np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(path) - 2))
+    p = _point_at(path, cum, s)
+    yaw = math.atan2(path[k + 1, 1] - path[k, 1], path[k + 1, 0] - path[k, 0])
+    return float(footprint_distance(float(p[0]), float(p[1]), yaw, geometry, pts).min())
+
+
+def _point_at(path: NDArray[np.float64], cum: NDArray[np.float64], s: float) -> NDArray[np.float64]:
+    k = int(np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(path) - 2))
+    leg = cum[k + 1] - cum[k]
+    f = 0.0 if leg <= 1e-9 else (s - cum[k]) / leg
+    return np.asarray(path[k] + f * (path[k + 1] - path[k]), dtype=float)
+
+
+def aim_at_door(
+    path: NDArray[np.float64],
+    door: tuple[float, float],
+    walls: NDArray[np.float64],
+    geometry: Geometry,
+    *,
+    clearance: float,
+    lead: float = 3.0,
+    max_angle_deg: float = 45.0,
+    others: NDArray[np.float64] | None = None,
+    side_clearance: float = 0.5,
+) -> NDArray[np.float64]:
+    """The path (n × 2) with its last ``lead`` m laid straight at the door, where it meets the
+    door's wall head-on; unchanged otherwise.
+
+    A way that runs into the door's wall ends where it meets the wall, which is the door only
+    where the mapper drew it so: the door of Berliner Tor 21 at the campus outline's inner
+    corner is 0.7 m beside the footway's end. Facing the wall there, the robot stops (the lidar,
+    ``front_clearance`` from the wall) with the door beside its front, and any error across the
+    path moves it away from the door. Laid at the door, the path ends on the door's normal with
+    the footprint's front ``clearance`` m from the door (the lidar stops it a little before):
+    the door is then in front of the footprint's front edge, and an error across the path of
+    up to half the robot's width does not change the distance to it.
+
+    Only when the last ``lead`` m of the path (its end less ``lead``: the point the new leg
+    starts at, and the end) both point within ``max_angle_deg`` of the wall's normal into
+    the wall, and the footprint along the new leg keeps at least ``clearance`` from ``others``
+    (the other walls near the door, rows x1, y1, x2, y2). The new end may put the front
+    corners nearer the door's wall than ``clearance`` (a leg not quite square to the wall):
+    :func:`trim_to_door` moves it back. A door on a wall the path runs along keeps its path:
+    the door is beside the robot there.
+    """
+    if len(walls) == 0 or len(path) < 2:
+        return path
+    legs = np.hypot(*np.diff(path, axis=0).T)
+    cum = np.concatenate([[0.0], np.cumsum(legs)])
+    total = float(cum[-1])
+    if total < lead + 0.5:
+        return path
+    dx, dy = door
+    # the wall the door is on: the side nearest the door (a door on a vertex: either, they meet there)
+    near = int(np.argmin([_point_segment(dx, dy, tuple(w)) for w in walls]))  # type: ignore[arg-type]
+    x1, y1, x2, y2 = (float(v) for v in walls[near])
+    tx, ty = x2 - x1, y2 - y1
+    norm = math.hypot(tx, ty)
+    if norm <= 1e-6:
+        return path
+    nx, ny = -ty / norm, tx / norm
+    start = _point_at(path, cum, total - lead)
+    if (start[0] - dx) * nx + (start[1] - dy) * ny < 0:
+        nx, ny = -nx, -ny  # the normal out of the building, to the side the path comes from
+    if (start[0] - dx) * nx + (start[1] - dy) * ny <= geometry.length:
+        return path  # the path comes along the wall, not at it
+    cos_max = math.cos(math.radians(max_angle_deg))
+    hx, hy = path[-1, 0] - start[0], path[-1, 1] - start[1]
+    h = math.hypot(hx, hy)
+    if h <= 1e-6 or -(hx * nx + hy * ny) / h < cos_max:
+        return path  # the path does not meet the wall head-on
+    front = geometry.length - geometry.rear_overhang
+    goal = np.array([dx + nx * (front + clearance), dy + ny * (front + clearance)])
+    hx, hy = goal[0] - start[0], goal[1] - start[1]
+    h = math.hypot(hx, hy)
+    if h <= 1.0 or -(hx * nx + hy * ny) / h < cos_max:
+        return path
+    pts = sample_segments(others, step=0.05) if others is not None and len(others) else np.zeros((0, 2))
+    if len(pts):
+        # the new leg keeps from the other walls what the old tail kept (or side_clearance)
+        old = min(
+            (_footprint_clear(path, cum, s, geometry, pts) for s in np.arange(total - lead, total - 0.05, 0.1)),
+            default=math.inf,
+        )
+        need = min(old, side_clearance)
+        yaw = math.atan2(hy, hx)
+        for d in np.arange(0.0, h + 1e-9, 0.1):
+            p = start + (d / h) * np.array([hx, hy])
+            if float(footprint_distance(float(p[0]), float(p[1]), yaw, geometry, pts).min()) < need - 1e-6:
+                return path
+    k = int(np.searchsorted(cum, total - lead, side="right"))
+    return np.vstack([path[:k], start[None, :], goal[None, :]])

@@ -19,6 +19,7 @@ truth, estimate, raw fixes) to ``--out``.
 from __future__ import annotations
 
 import argparse
+import pickle
 import sys
 import time
 from pathlib import Path
@@ -29,40 +30,22 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from tests.helpers import drive as kit
 
-README_START = "53.5537574,10.0240248"
-
 
 def _run(job: tuple[str, str, str, int]):  # type: ignore[no-untyped-def]
-    if job[0] != "README":
-        return kit.park_run(job)
-    from sgd.drive.headless import run_headless
-    from sgd.sim import Scenario
-    from sgd.sim.scenario import GnssConfig
-
-    scenario = Scenario(seed=job[3], gnss=GnssConfig(model=job[2]))  # type: ignore[arg-type]
-    return run_headless(
-        scenario, "Berliner Tor 21", start=README_START, routes=kit.park_routes(), world=kit.park_world()
-    )
-
-
-def _door_error(res) -> float:  # type: ignore[no-untyped-def]
-    """m from the robot's true final position to the door of the last route's destination (nan: none)."""
-    door = res.drive.routes_taken[-1]["to"].get("door") if res.drive.routes_taken else None
-    if not door:
-        return float("nan")
-    x, y = res._sim_xy([door["lat"]], [door["lon"]])
-    return float(np.hypot(res.sim.x - x[0], res.sim.y - y[0]))
+    t0 = time.process_time()
+    res = kit.park_run(job)
+    return res, time.process_time() - t0
 
 
 def drive(job: tuple[str, str, str, int]) -> dict:
     """The tests' figures of one park drive, plus the tracks for the plots and the body clearance."""
-    res = _run(job)
+    res, cpu = _run(job)
     tr = res.trace
     lat, lon = res.drive.frame.to_latlon(np.asarray(tr.est_x), np.asarray(tr.est_y))
     ex, ey = res.sim.frame.to_xy(lat, lon)
     return {
         **kit.park_figures(job, res),
-        "door_error": _door_error(res),
+        "cpu": cpu,
         "model": job[2],
         "true_xy": np.column_stack([tr.true_x, tr.true_y]),
         "est_xy": np.column_stack([ex, ey]),
@@ -129,31 +112,34 @@ def report(runs: list[dict], model: str) -> str:
     lines = [
         f"#### {model}",
         "",
-        "| route | state | to route end m | to door m | cross-track p95 m | fused RMS m | raw GPS RMS m | body clearance m | nearest object |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| route | state | re-plans | to route end m | to door m | contact | cross-track p95 m | fused RMS m | raw GPS RMS m | body clearance m | nearest object |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for r in runs:
-        a, b = r["pair"]
-        ct = r["cross_track"]
-        state = r["state"] if r["state"] == "arrived" else f"{r['state']}: {r['detail']}"
-        lines.append(
-            f"| {a} → {b} | {state} | {r['destination_error']:.2f} | {r['door_error']:.2f} | "
-            f"{np.percentile(ct, 95) if ct.size else float('nan'):.2f} | {_rms(r['fused']):.2f} | {_rms(r['gps']):.2f} "
-            f"| {r['clearance']:.2f} | {r['what'] if r['clearance'] < 0.1 else ''} |"
-        )
+    lines += [_row(r) for r in runs]
     ct = np.concatenate([r["cross_track"] for r in runs])
     fused = np.concatenate([r["fused"] for r in runs])
     raw = np.concatenate([r["gps"] for r in runs])
     arrived = sum(r["state"] == "arrived" for r in runs)
+    doors = [r for r in runs if r["door_distance"] is not None]
+    at_door = sum(r["state"] == "arrived" and r["door_distance"] <= 1.0 for r in doors)
+    others = [r for r in runs if r["door_distance"] is None]
+    at_goal = sum(r["state"] == "arrived" and r["destination_error"] <= 0.5 for r in others)
     lines += [
         "",
-        f"pooled: {arrived}/{len(runs)} arrived; cross-track p95 {np.percentile(ct, 95):.3f} m, "
+        f"pooled: {arrived}/{len(runs)} arrived; {at_door}/{len(doors)} to a door arrived within 1.0 m of it "
+        f"(max {max((r['door_distance'] for r in doors), default=float('nan')):.2f} m), {at_goal}/{len(others)} "
+        f"to a position within 0.5 m of it; {sum(r['contact'] for r in runs)} with contact; cross-track p95 {np.percentile(ct, 95):.3f} m, "
         f"max {ct.max():.2f} m; fused RMS {_rms(fused):.3f} m vs raw GPS {_rms(raw):.3f} m "
         f"({100 * (1 - _rms(fused) / _rms(raw)):.0f} % lower); smallest body clearance "
-        f"{min(r['clearance'] for r in runs):.2f} m, {sum(r['clearance'] <= 0 for r in runs)} drives touched something; simulated {sum(r['sim_time'] for r in runs):.0f} s",
+        f"{min(r['clearance'] for r in runs):.2f} m, {sum(r['clearance'] <= 0 for r in runs)} drives touched something; simulated {sum(r['sim_time'] for r in runs):.0f} s, "
+        f"CPU {sum(r['cpu'] for r in runs):.0f} s",
         "",
     ]
     return "\n".join(lines)
+
+
+def _label(a: str) -> str:
+    return f"README start {kit.README_START} (the U-Bahn exit)" if a == "README" else a
 
 
 def plots(rtk: list[dict], ublox: list[dict], out: Path) -> None:
@@ -219,20 +205,74 @@ def plots(rtk: list[dict], ublox: list[dict], out: Path) -> None:
     plt.close(fig)
 
 
+def _row(r: dict) -> str:
+    """One drive's table row (see :func:`report`)."""
+    a, b = r["pair"]
+    ct = r["cross_track"]
+    state = r["state"] if r["state"] == "arrived" else f"{r['state']}: {r['detail']}"
+    door = "–" if r["door_distance"] is None else f"{r['door_distance']:.2f}"
+    return (
+        f"| {_label(a)} → {b} | {state} | {r['replans']} | {r['destination_error']:.2f} | {door} | "
+        f"{'yes' if r['contact'] else 'no'} | "
+        f"{np.percentile(ct, 95) if ct.size else float('nan'):.2f} | {_rms(r['fused']):.2f} | {_rms(r['gps']):.2f} "
+        f"| {r['clearance']:.2f} | {r['what'] if r['clearance'] < 0.1 else ''} |"
+    )
+
+
+def _drive_all(jobs: list[tuple[str, str, str, int]], save: Path | None) -> list[dict]:
+    """:func:`drive` over the jobs on :func:`kit.workers` processes, each drive's row to stderr
+    (and its figures to ``save``) as soon as it ends; the results in the jobs' order."""
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    out: dict[int, dict] = {}
+    with ProcessPoolExecutor(kit.workers()) as pool:
+        futures = {pool.submit(drive, job): i for i, job in enumerate(jobs)}
+        for fut in as_completed(futures):
+            i = futures[fut]
+            r = fut.result()
+            out[i] = r
+            print(_row(r), f"(CPU {r['cpu']:.0f} s)", file=sys.stderr, flush=True)
+            if save is not None:
+                a, b, model, seed = jobs[i]
+                keep = {k: v for k, v in r.items() if k not in ("true_xy", "est_xy", "route_xy")}
+                with open(save / f"{model}-{seed}-{a}-{b}.pkl".replace(" ", "_"), "wb") as f:
+                    pickle.dump(keep, f)
+    return [out[i] for i in range(len(jobs))]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, default=Path("docs"))
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--models", default="rtk,ublox6", help="receiver models, comma-separated")
     parser.add_argument("--no-plots", action="store_true")
+    parser.add_argument(
+        "--only",
+        default="",
+        help="drive only the routes whose 'start → destination' contains one of these texts, "
+        "'|'-separated, in that order (e.g. '→ Berliner Tor 21|README'; 'README' is the README's drive)",
+    )
+    parser.add_argument("--save", type=Path, help="write each drive's figures to this directory as it ends")
+    parser.add_argument(
+        "--load", type=Path, help="report the drives saved in this directory (by --save) instead of driving"
+    )
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    jobs = [*kit.PAIRS, ("README", "Berliner Tor 21")]
+    every = [*kit.PAIRS, kit.README]
+    jobs = [j for text in args.only.split("|") for j in every if text in f"{j[0]} → {j[1]}"]
+    jobs = list(dict.fromkeys(jobs))
+    if args.save is not None:
+        args.save.mkdir(parents=True, exist_ok=True)
     names = {"rtk": "RTK (u-blox ZED-F9P class)", "ublox6": "u-blox 6 (NL-602U)"}
     runs = {}
     for model in args.models.split(","):
-        runs[model] = kit.batch(drive, [(a, b, model, args.seed) for a, b in jobs])
+        model_jobs = [(a, b, model, args.seed) for a, b in jobs]
+        if args.load is not None:
+            saved = [args.load / f"{m}-{sd}-{a}-{b}.pkl".replace(" ", "_") for a, b, m, sd in model_jobs]
+            runs[model] = [pickle.loads(f.read_bytes()) for f in saved if f.exists()]
+        else:
+            runs[model] = _drive_all(model_jobs, args.save)
         print(report(runs[model], names[model]), flush=True)
     if not args.no_plots and {"rtk", "ublox6"} <= set(runs):
         plots(runs["rtk"], runs["ublox6"], args.out)

@@ -156,8 +156,17 @@ def route_start(a: str, b: str) -> str:
     return f"{w['lat']:.8f},{w['lon']:.8f}"
 
 
+#: The thesis's main route as the README drives it: from the U-Bahn exit's position itself
+#: (not from the first waypoint of its route) to Berliner Tor 21.
+README_START = "53.5537574,10.0240248"
+README = ("README", "Berliner Tor 21")
+
+
 def park_run(job: tuple[str, str, str, int]) -> Any:
-    """One validation route ``(start, destination, receiver model, seed)`` in the park, driven to its end."""
+    """One validation route ``(start, destination, receiver model, seed)`` in the park, driven to
+    its end as ``sgd drive`` drives it: with the map's landmarks (scan matching, and the door's
+    wall for the door approach, :mod:`sgd.drive.doorway`). Start ``"README"`` is the README's drive
+    (from :data:`README_START`)."""
     from sgd.drive.headless import run_headless
     from sgd.robot.params import default_robot
     from sgd.sim import Scenario
@@ -168,11 +177,12 @@ def park_run(job: tuple[str, str, str, int]) -> Any:
     return run_headless(
         scenario,
         VALIDATION_POINTS[b],
-        start=route_start(a, b),
+        start=README_START if a == "README" else route_start(a, b),
         routes=park_routes(),
         robot=default_robot(),
         low_barriers=park_barriers(),
         world=park_world(),
+        landmarks=park_landmarks(),
     )
 
 
@@ -188,6 +198,9 @@ def park_figures(job: tuple[str, str, str, int], res: Any) -> dict[str, Any]:
         "gps": res.gps_errors(),
         "sim_time": res.sim_time,
         "replans": res.drive.replans,
+        "door_distance": res.door_distance(),
+        "min_clearance": res.min_clearance,
+        "contact": res.contact,
         "cycle_p99": float(np.percentile(res.cycle_times, 99)),
         "lidar_held": float(np.mean([lv == 2 for lv in res.trace.level])),
     }
@@ -427,6 +440,9 @@ def pedestrian_run(seed: int) -> dict[str, Any]:
     return {
         "state": res.state,
         "replans": res.drive.replans,
+        "door_distance": res.door_distance(),
+        "min_clearance": res.min_clearance,
+        "contact": res.contact,
         "min_distance_moving": float(d[moving].min()) if moving.any() else math.inf,
         "held_s": float(np.sum(held) / 20.0),
         "until": until,
