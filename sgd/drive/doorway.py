@@ -82,7 +82,7 @@ class DoorRule:
     reach: float = 2.5
     front_clearance: float = 0.25
     goal_clearance: float = 0.10
-    aim_lead: float = 3.0
+    aim_lead: float = 5.0
     aim_max_deg: float = 45.0
 
     def __post_init__(self) -> None:
