@@ -35,8 +35,9 @@ def _landmarks() -> list:
 @pytest.mark.parametrize(
     ("start", "corner"),
     [
-        # (without the map's landmarks, as the kit's validation drives: from this start with
-        # scan matching the drive is held on the way and re-plans — an open finding, docs/door.md)
+        # (without the map's landmarks: from this start — 32° off the path's heading, 1.2 m from
+        # the facade — with scan matching the drive is held on the way and re-plans, an open
+        # finding, docs/door.md; the validation drives pass here along the path with them)
         pytest.param("53.55592330,10.02221351", False, id="the README route's door"),
         pytest.param("53.55633000,10.02253170", True, id="the door at the outline's inner corner"),
     ],
@@ -98,3 +99,53 @@ def test_a_blind_lidar_in_the_door_approach_stops_the_wheels() -> None:
     assert fig["applied_at"] is not None and res.drive.checker.events, fig
     assert fig["stopped_after_s"] is not None and fig["moved_after_m"] <= 0.5, fig
     assert not res.contact
+
+
+# -- the last metres laid at the door (sgd.drive.doorway.aim_at_door) ------------------------------
+#
+#        y (m)
+#        0 ┤ ━━━━━━━━━━━━━━━━━━━━━━━●━━━━━━━━━━━━━━━━━━━━     the building's wall (y = 0), the door ● at x = 0.7
+#          │                      ╱ ┆
+#          │   the new leg ──▶  ╱   ┆ the door's normal: the new end 1.02 m out (front 0.10 m from the wall)
+#          │                  ╱     ┆
+#          │                ·       ┆
+#          │                ┃  the way, running into the wall at x = 0 (its end on the wall)
+#      −12 ┤                ┃
+#          └────────────────┴───────── x (m)
+
+
+def test_a_way_that_runs_into_the_wall_beside_the_door_is_laid_at_the_door() -> None:
+    import numpy as np
+
+    from sgd.drive.doorway import aim_at_door, footprint_distance, trim_to_door
+
+    g = default_robot().geometry
+    wall = np.array([[-10.0, 0.0, 10.0, 0.0]])
+    path = np.array([[0.0, -12.0], [0.0, -6.0], [0.0, 0.0]])
+    door = (0.7, 0.0)
+    aimed = aim_at_door(path, door, wall, g, clearance=0.10, lead=5.0)
+    end = trim_to_door(aimed, wall, g, clearance=0.10)
+    # the first 7 m are the way's; the end is on the door's normal, the front 0.10 m from the wall
+    assert np.allclose(aimed[:2], path[:2]) and np.allclose(aimed[2], [0.0, -5.0])
+    yaw = float(np.arctan2(*(end[-1] - end[-2])[::-1]))
+    assert abs(end[-1][0] - 0.7) < 0.1 and -1.2 < end[-1][1] < -0.9
+    assert float(footprint_distance(*end[-1], yaw, g, np.array([door]))[0]) <= 0.2
+    # before: facing the wall 0.7 m beside the door, its front edge 0.32 m short of it sideways
+    before = trim_to_door(path, wall, g, clearance=0.10)
+    assert float(footprint_distance(*before[-1], np.pi / 2, g, np.array([door]))[0]) > 0.3
+
+
+def test_a_way_along_the_wall_and_a_wall_in_the_way_keep_the_path() -> None:
+    import numpy as np
+
+    from sgd.drive.doorway import aim_at_door
+
+    g = default_robot().geometry
+    wall = np.array([[-10.0, 0.0, 10.0, 0.0]])
+    # along the wall, 1.0 m from it (the door beside the robot): unchanged
+    along = np.array([[-12.0, -1.0], [0.0, -1.0]])
+    assert aim_at_door(along, (0.0, 0.0), wall, g, clearance=0.10) is along
+    # another wall 0.47 m beside the new leg's footprint (the old leg kept 1.17 m, 0.5 m is asked): unchanged
+    path = np.array([[0.0, -12.0], [0.0, -6.0], [0.0, 0.0]])
+    other = np.array([[1.55, -6.0, 1.55, -0.5]])
+    assert aim_at_door(path, (0.7, 0.0), wall, g, clearance=0.10, lead=5.0, others=other) is path

@@ -1,6 +1,8 @@
 """``sgd drive`` acceptance in the simulator (seeded; the drive's code is the robot's).
 
-- L-1: the 20 validation routes with an RTK receiver; the u-blox 6 on the same routes.
+- L-1: the 20 validation routes with an RTK receiver (with ``SGD_DRIVE_FULL=1`` also the README's
+  drive): each arrives, without contact, within 1.0 m of its door where the destination is an
+  address (issue 16), within 0.5 m of the route's end elsewhere; the u-blox 6 on the same routes.
 - S-1…S-5: 100 seeded runs per safety scenario on the hand-drawn lane (tests/helpers/drive.py).
 
 By default a balanced part runs (5 routes to the end, 10 u-blox minutes, 20 runs per scenario);
@@ -26,35 +28,34 @@ from sgd.sim.scenario import GnssConfig
 from tests.helpers import drive as kit
 from tests.helpers.park import VALIDATION_POINTS
 
-# Berliner Tor 21's entrance node is a corner of the building's outline (and the lane nodes
-# beside it lie on the facade): the robot cannot come nearer than the safety distance (S-2) —
-# the lidar sees the facade 1.0–1.3 m ahead when its rear axle is 1.9–2.3 m from the corner.
-FACADE_DESTINATIONS = {"Berliner Tor 21"}
-# The route U Berliner Tor exit → Berliner Tor 21 runs on a wall: in the OSM data the outline of
-# the footway area 365376732 shares 12 m with the outline of building 161288178 (nodes 353236472,
-# 253263117, 3693927700), so the way is drawn on the facade. The robot finds the wall in its way
-# (S-2), stops and, finding no other way in five re-plans, stays stopped.
-ON_A_WALL = {("U Berliner Tor exit", "Berliner Tor 21")}
+#: The destinations that are addresses: the drive is sent to a door (the route's ``to.door``)
+#: and must end within 1.0 m of it (the nearest point of the true footprint, issue 16); the
+#: others (positions) within 0.5 m of the route's end.
+DOOR_DESTINATIONS = {"Berliner Tor 21", "Stiftstraße 69"}
 
 
 @pytest.fixture(scope="module")
 def rtk_drives() -> list[dict]:
-    return kit.batch(kit.drive_park, [(a, b, "rtk", 1) for a, b in kit.L1_PAIRS])
+    jobs = [(a, b, "rtk", 1) for a, b in kit.L1_PAIRS]
+    if kit.FULL:
+        # and the README's drive: the thesis's main route from the U-Bahn exit's position itself
+        jobs.append((*kit.README, "rtk", 1))
+    return kit.batch(kit.drive_park, jobs)
 
 
 def test_l1_the_twenty_validation_routes_with_rtk(rtk_drives: list[dict]) -> None:
-    assert len(rtk_drives) == (20 if kit.FULL else 5)
+    assert len(rtk_drives) == (21 if kit.FULL else 5)
     assert {d["pair"][1] for d in rtk_drives} == set(VALIDATION_POINTS)
     for d in rtk_drives:
         _a, b = d["pair"]
-        if d["pair"] in ON_A_WALL:
-            # fails safe: stopped at the facade, never through it
-            assert d["state"] == "stopped" and "re-plans" in d["detail"], d
-            continue
         assert d["state"] == "arrived", d
-        limit = 2.5 if b in FACADE_DESTINATIONS else 0.5
-        assert d["destination_error"] <= limit, d
-    ct = np.concatenate([d["cross_track"] for d in rtk_drives if d["pair"] not in ON_A_WALL])
+        assert d["contact"] is False, d
+        if b in DOOR_DESTINATIONS:
+            assert d["door_distance"] is not None and d["door_distance"] <= 1.0, d
+        else:
+            assert d["door_distance"] is None, d
+            assert d["destination_error"] <= 0.5, d
+    ct = np.concatenate([d["cross_track"] for d in rtk_drives])
     assert np.percentile(ct, 95) <= 0.30  # L-1, over every metre driven
     fused = np.concatenate([d["fused"] for d in rtk_drives])
     assert np.sqrt(np.mean(fused**2)) < 0.2
