@@ -1,6 +1,11 @@
 """Validation of ``sgd drive`` on the 20 routes between the five validation points (run on demand).
 
     python tests/benchmarks/validate_drive.py [--out docs] [--seed 1] [--models rtk,ublox6] [--no-plots]
+        [--only 'A → B|…'] [--save DIR | --load DIR]
+
+``--only`` drives a subset (in the order given), ``--save`` writes each drive's figures as it
+ends (its row goes to stderr at once), ``--load`` reports saved drives without driving. The
+drives are ``sgd drive``'s: with the map's landmarks (scan matching, the door's wall).
 
 The 20 routes include the thesis's main route (U Berliner Tor exit → Berliner Tor 21); a 21st
 drive is the README's ``sgd drive --sim --fast --to "Berliner Tor 21" --from 53.5537574,10.0240248``
@@ -9,8 +14,9 @@ to the route's end (on the way in front of the door), the table gives the distan
 itself where the destination has one (issue 16).
 
 Drives every route to its end, headless, once with the RTK receiver and once with the u-blox 6
-(the same seeds), and prints per-route and pooled figures as Markdown: arrival, distance from
-the destination, cross-track error to the planned route (L-1), fused vs raw GPS position error.
+(the same seeds), and prints per-route and pooled figures as Markdown: arrival, re-plans, distance
+from the route's end and from the door (``truth.door_distance_m``: the nearest point of the
+true footprint), contact, cross-track error to the planned route (L-1), fused vs raw GPS position error.
 Writes the plots ``drive_routes.png`` (the true tracks on the park), ``drive_ublox_errors.png``
 (the distribution of the fused and the raw GPS error) and ``drive_ublox_track.png`` (one route:
 truth, estimate, raw fixes) to ``--out``.
@@ -274,7 +280,7 @@ def main() -> None:
         else:
             runs[model] = _drive_all(model_jobs, args.save)
         print(report(runs[model], names[model]), flush=True)
-    if not args.no_plots and {"rtk", "ublox6"} <= set(runs):
+    if not args.no_plots and args.load is None and {"rtk", "ublox6"} <= set(runs):
         plots(runs["rtk"], runs["ublox6"], args.out)
     print(f"wall time {time.perf_counter() - t0:.0f} s on {kit.workers()} processes")
 
