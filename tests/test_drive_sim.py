@@ -49,7 +49,9 @@ def test_l1_the_twenty_validation_routes_with_rtk(rtk_drives: list[dict]) -> Non
     for d in rtk_drives:
         _a, b = d["pair"]
         assert d["state"] == "arrived", d
-        assert d["contact"] is False, d
+        # never touching anything; a start on the outline touches it where the test puts the robot
+        assert d["contact_en_route"] is False, d
+        assert d["contact"] is False or d["contact_at_start"], d
         if b in DOOR_DESTINATIONS:
             assert d["door_distance"] is not None and d["door_distance"] <= 1.0, d
         else:

@@ -134,7 +134,7 @@ def report(runs: list[dict], model: str) -> str:
         "",
         f"pooled: {arrived}/{len(runs)} arrived; {at_door}/{len(doors)} to a door arrived within 1.0 m of it "
         f"(max {max((r['door_distance'] for r in doors), default=float('nan')):.2f} m), {at_goal}/{len(others)} "
-        f"to a position within 0.5 m of it; {sum(r['contact'] for r in runs)} with contact; cross-track p95 {np.percentile(ct, 95):.3f} m, "
+        f"to a position within 0.5 m of it; {sum(_contact(r) == 'yes' for r in runs)} with contact after the start; cross-track p95 {np.percentile(ct, 95):.3f} m, "
         f"max {ct.max():.2f} m; fused RMS {_rms(fused):.3f} m vs raw GPS {_rms(raw):.3f} m "
         f"({100 * (1 - _rms(fused) / _rms(raw)):.0f} % lower); smallest body clearance "
         f"{min(r['clearance'] for r in runs):.2f} m, {sum(r['clearance'] <= 0 for r in runs)} drives touched something; simulated {sum(r['sim_time'] for r in runs):.0f} s, "
@@ -219,10 +219,19 @@ def _row(r: dict) -> str:
     door = "–" if r["door_distance"] is None else f"{r['door_distance']:.2f}"
     return (
         f"| {_label(a)} → {b} | {state} | {r['replans']} | {r['destination_error']:.2f} | {door} | "
-        f"{'yes' if r['contact'] else 'no'} | "
+        f"{_contact(r)} | "
         f"{np.percentile(ct, 95) if ct.size else float('nan'):.2f} | {_rms(r['fused']):.2f} | {_rms(r['gps']):.2f} "
         f"| {r['clearance']:.2f} | {r['what'] if r['clearance'] < 0.1 else ''} |"
     )
+
+
+def _contact(r: dict) -> str:
+    """``truth.contact``, and where: a drive placed on a building's outline touches it at the start."""
+    if not r["contact"]:
+        return "no"
+    # (drives saved before the kit had contact_en_route: the body clearance after the first 1.5 m)
+    en_route = r.get("contact_en_route", r["clearance"] <= 0.0)
+    return "yes" if en_route else "at the start only (placed on the outline)"
 
 
 def _drive_all(jobs: list[tuple[str, str, str, int]], save: Path | None) -> list[dict]:

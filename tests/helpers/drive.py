@@ -201,8 +201,25 @@ def park_figures(job: tuple[str, str, str, int], res: Any) -> dict[str, Any]:
         "door_distance": res.door_distance(),
         "min_clearance": res.min_clearance,
         "contact": res.contact,
+        **_contact_en_route(res),
         "cycle_p99": float(np.percentile(res.cycle_times, 99)),
         "lidar_held": float(np.mean([lv == 2 for lv in res.trace.level])),
+    }
+
+
+def _contact_en_route(res: Any) -> dict[str, Any]:
+    """Whether the footprint touched anything after the robot's first 1.5 m (``contact_en_route``),
+    and whether it already touched at its first move (``contact_at_start``): a route from an
+    address starts at the door, and where the way's end lies on the building's outline (Berliner
+    Tor 21's door at the campus outline's inner corner) the robot, placed there by the test facing
+    along the route, stands on the wall before the drive does anything."""
+    c = res.trace.array("clearance")
+    x, y = res.trace.array("true_x"), res.trace.array("true_y")
+    moved = np.hypot(x - x[0], y - y[0]) >= 1.5 if len(x) else np.zeros(0, dtype=bool)
+    first = c[np.isfinite(c)]
+    return {
+        "contact_en_route": bool(moved.any() and float(c[moved].min()) <= 0.0),
+        "contact_at_start": bool(first.size and float(first[0]) <= 0.0),
     }
 
 
@@ -443,6 +460,7 @@ def pedestrian_run(seed: int) -> dict[str, Any]:
         "door_distance": res.door_distance(),
         "min_clearance": res.min_clearance,
         "contact": res.contact,
+        **_contact_en_route(res),
         "min_distance_moving": float(d[moving].min()) if moving.any() else math.inf,
         "held_s": float(np.sum(held) / 20.0),
         "until": until,
