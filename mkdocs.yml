@@ -78,6 +78,7 @@ nav:
       - Robot devices: devices.md
       - The simulator: simulator.md
       - Drive validation: drive-validation.md
+      - The test suite: testing.md
       - Failing safe: fail-safe.md
       - Fault injection: faults.md
       - "To the door: entrances, named places, areas": door.md

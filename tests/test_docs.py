@@ -152,7 +152,7 @@ def test_the_readme_is_one_page_with_the_test_command() -> None:
     assert len(lines) <= 250, f"README.md has {len(lines)} lines; the rest belongs in docs/"
     marker = next(i for i, line in enumerate(lines) if line.startswith("<!-- test-command"))
     assert lines[marker + 1] == "```sh"
-    assert lines[marker + 2] == "pip install '.[test,docs]' && pytest -q"
+    assert lines[marker + 2] == "pip install '.[test,docs]' && pytest -q -n 2 --dist loadfile"
 
 
 def test_the_example_paths_of_the_docs_exist() -> None:

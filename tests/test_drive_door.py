@@ -11,15 +11,20 @@ the route (the whole drive takes ten minutes on a busy machine; tests/benchmarks
 drives it from the start). The README route's door is driven twice, without and with the map's
 landmarks: with them it re-plans twice and passes bollard 28 beside its body, out of the lidar's
 view, which the echo memory (sgd.drive.echomemory) keeps it off — about 50 s of CPU.
+
+The drive to the door at the outline's inner corner is driven once per test process
+(:func:`_door_drive`, seeded, so the same every time): the door test checks it, and the
+blind-lidar test takes from it the moment the door approach begins.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import cache
 
 import pytest
 
-from sgd.drive.headless import run_headless
+from sgd.drive.headless import HeadlessResult, run_headless
 from sgd.drive.scanmatch import load_map_features
 from sgd.drive.summary import drive_summary
 from sgd.robot.params import default_robot
@@ -28,10 +33,49 @@ from sgd.sim.faults import FaultSpec
 from sgd.sim.scenario import GnssConfig
 from tests.helpers import drive as kit
 
+#: 12–13 m before the door at the campus outline's inner corner, on the route
+CORNER_START = "53.55633000,10.02253170"
+
 
 @cache
 def _landmarks() -> list:
     return load_map_features(None, scan_height=default_robot().geometry.lidar.z)
+
+
+@dataclass(frozen=True)
+class DoorDrive:
+    """A seeded drive to Berliner Tor 21, and what the drive did on each cycle."""
+
+    result: HeadlessResult
+    #: echoes on the door's wall per cycle (0 outside the door approach)
+    echoes: tuple[int, ...]
+    #: simulated time of the first cycle of the door approach (None: it never began)
+    approach_at: float | None
+
+
+@cache
+def _door_drive(start: str, landmarks: bool) -> DoorDrive:
+    """The drive from ``start`` to Berliner Tor 21 with RTK, seed 1 (once per process: seeded)."""
+    echoes: list[int] = []
+    approach: list[float] = []
+
+    def watch(drive, sim) -> None:  # type: ignore[no-untyped-def]
+        echoes.append(drive.lidar.door_echoes if drive.door_approach else 0)
+        if drive.door_approach and not approach:
+            approach.append(sim.time)
+
+    res = run_headless(
+        Scenario(seed=1, gnss=GnssConfig(model="rtk")),
+        "Berliner Tor 21",
+        start=start,
+        routes=kit.park_routes(),
+        robot=default_robot(),
+        low_barriers=kit.park_barriers(),
+        world=kit.park_world(),
+        landmarks=_landmarks() if landmarks else [],
+        on_cycle=watch,
+    )
+    return DoorDrive(res, tuple(echoes), approach[0] if approach else None)
 
 
 @pytest.mark.parametrize(
@@ -55,25 +99,14 @@ def _landmarks() -> list:
             0.04,
             id="the README route's door, with the map's landmarks",
         ),
-        pytest.param("53.55633000,10.02253170", True, True, 1.0, 0.05, id="the door at the outline's inner corner"),
+        pytest.param(CORNER_START, True, True, 1.0, 0.05, id="the door at the outline's inner corner"),
     ],
 )
 def test_the_readme_drive_arrives_within_a_metre_of_the_door(
     start: str, corner: bool, landmarks: bool, door_max: float | None, clear: float
 ) -> None:
-    robot = default_robot()
-    echoes: list[int] = []
-    res = run_headless(
-        Scenario(seed=1, gnss=GnssConfig(model="rtk")),
-        "Berliner Tor 21",
-        start=start,
-        routes=kit.park_routes(),
-        robot=robot,
-        low_barriers=kit.park_barriers(),
-        world=kit.park_world(),
-        landmarks=_landmarks() if landmarks else [],
-        on_cycle=lambda drive, _sim: echoes.append(drive.lidar.door_echoes if drive.door_approach else 0),
-    )
+    done = _door_drive(start, landmarks)
+    res, echoes = done.result, done.echoes
     truth = drive_summary(res)["truth"]
     assert res.state == "arrived", res.drive.detail
     assert res.drive.routes_taken[-1]["to"]["door"] is not None
@@ -92,29 +125,20 @@ def test_the_readme_drive_arrives_within_a_metre_of_the_door(
 def test_a_blind_lidar_in_the_door_approach_stops_the_wheels() -> None:
     """The door approach lets echoes on the door's wall come to 0.25 m: a lidar that goes blind
     while it is on must still stop the robot (level 4 outranks it), within 0.5 m of travel."""
-    start = "53.55633000,10.02253170"
-    approach: list[float] = []
-
-    def drive_to_door(scenario: Scenario, on_cycle=None):  # type: ignore[no-untyped-def]
-        return run_headless(
-            scenario,
-            "Berliner Tor 21",
-            start=start,
-            routes=kit.park_routes(),
-            robot=default_robot(),
-            low_barriers=kit.park_barriers(),
-            world=kit.park_world(),
-            landmarks=_landmarks(),
-            on_cycle=on_cycle,
-        )
-
-    plain = drive_to_door(
-        Scenario(seed=1, gnss=GnssConfig(model="rtk")),
-        on_cycle=lambda drive, sim: approach.append(sim.time) if drive.door_approach and not approach else None,
+    start = CORNER_START
+    plain = _door_drive(start, True)  # the fault-free drive (the door test's, driven once)
+    assert plain.result.state == "arrived" and plain.approach_at is not None, "the approach never began"
+    at = plain.approach_at + 0.5
+    res = run_headless(
+        Scenario(seed=1, gnss=GnssConfig(model="rtk"), faults=(FaultSpec(at, "lidar", "blind"),)),
+        "Berliner Tor 21",
+        start=start,
+        routes=kit.park_routes(),
+        robot=default_robot(),
+        low_barriers=kit.park_barriers(),
+        world=kit.park_world(),
+        landmarks=_landmarks(),
     )
-    assert plain.state == "arrived" and approach, "the approach never began"
-    at = approach[0] + 0.5
-    res = drive_to_door(Scenario(seed=1, gnss=GnssConfig(model="rtk"), faults=(FaultSpec(at, "lidar", "blind"),)))
     fig = res.fault_figures()[0]
     assert fig["applied_at"] is not None and res.drive.checker.events, fig
     assert fig["stopped_after_s"] is not None and fig["moved_after_m"] <= 0.5, fig

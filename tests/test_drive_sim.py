@@ -5,11 +5,17 @@
   address (issue 16), within 0.5 m of the route's end elsewhere; the u-blox 6 on the same routes.
 - S-1…S-5: 100 seeded runs per safety scenario on the hand-drawn lane (tests/helpers/drive.py).
 
-By default a balanced part runs (5 routes to the end, 10 u-blox minutes, 20 runs per scenario);
-``SGD_DRIVE_FULL=1`` runs all of it (see ``tests/helpers/drive.py``).
 - Obstacles: a parked car reported to a real ``sgd serve`` and driven around.
 
-The batches run on both cores (``SGD_TEST_WORKERS``); the figures they give are in the README.
+By default a balanced, seeded part runs: 5 routes to the end (each point once as start and once
+as destination: both addresses' door approaches, the longest route past its bollard, a start on
+a building's outline), the first minute of 5 routes with the u-blox 6, 10 runs per safety
+scenario (every device × fault kind once). ``SGD_DRIVE_FULL=1`` runs all of it (the 20 routes
+and the README's drive, 20 u-blox minutes, 100 runs per scenario; see ``tests/helpers/drive.py``);
+``tests/benchmarks/validate_drive.py`` drives the 20 routes to their ends with both receivers
+for docs/drive-validation.md. docs/testing.md lists which acceptance is checked where.
+
+The batches run on both cores (``SGD_TEST_WORKERS``) in one process pool per test session.
 """
 
 from __future__ import annotations

@@ -21,18 +21,25 @@ lidar (``sgd.drive.plausibility``), and the drive stops for it — a TiM571 cann
 field from a covered window. They are lower than the GNSS's elevation mask from the lane.
 
 A batch maps a worker over jobs in a process pool (``SGD_TEST_WORKERS``, default: both
-cores): each worker builds its map and world once.
+cores). The pool lives for the whole test session (one per pytest process, ended at exit): each
+of its workers builds the park's router, world and landmarks and the lane's area once, not once
+per batch (every job's result depends only on the job: the cached maps are never changed by a
+drive, and each drive gets a fresh route source).
 """
 
 from __future__ import annotations
 
+import atexit
 import dataclasses
 import itertools
 import math
 import os
+import shutil
+import tempfile
 import zlib
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -45,11 +52,14 @@ from tests.helpers.sim_area import ll
 #: Routes are planned for this time (no closure in the park is active then).
 PLAN_AT = 1_781_344_800.0  # 2026-06-13T10:00:00Z
 PAIRS = list(itertools.permutations(VALIDATION_POINTS, 2))
-#: ``SGD_DRIVE_FULL=1`` runs the whole acceptance: all 20 routes, 100 seeded runs per safety
-#: scenario (about 6 minutes on 2 cores). The default suite runs a balanced, seeded part of it —
-#: 5 routes driven to the end (every point once as start and once as destination), the first
-#: minute of 10 routes with the u-blox 6, 20 runs per safety scenario — so that the whole suite
-#: stays well under 10 minutes. The full figures are in the README.
+#: ``SGD_DRIVE_FULL=1`` runs the whole acceptance: all 20 routes (and the README's drive), the
+#: first minute of all 20 with the u-blox 6, 100 seeded runs per safety scenario (about 6 minutes
+#: on 2 idle cores). The default suite runs a balanced, seeded part of it — 5 routes driven to the
+#: end (every point once as start and once as destination: the door approach to both addresses,
+#: the longest route with its bollard, a start on a building's outline), the first minute of 5
+#: routes with the u-blox 6 (every point once as start and once as destination), 10 runs per
+#: safety scenario (every device × fault kind once, every hand) — so that the whole suite stays
+#: well under 10 minutes. docs/testing.md says which acceptance is checked where.
 FULL = os.environ.get("SGD_DRIVE_FULL", "") == "1"
 _NAMES = list(VALIDATION_POINTS)
 
@@ -60,8 +70,8 @@ def _pairs(steps: tuple[int, ...]) -> list[tuple[str, str]]:
 
 
 L1_PAIRS = PAIRS if FULL else _pairs((2,))
-UBLOX_PAIRS = PAIRS if FULL else _pairs((1, 2))
-SAFETY_SEEDS = range(100 if FULL else 20)
+UBLOX_PAIRS = PAIRS if FULL else _pairs((1,))
+SAFETY_SEEDS = range(100 if FULL else 10)
 LANE_Y = -0.75
 LANE_START = (-70.0, LANE_Y)
 LANE_DEST = (60.0, LANE_Y)
@@ -86,6 +96,27 @@ class _Guarded:
             return {"error": traceback.format_exc(), "job": job}
 
 
+_POOL: dict[int, ProcessPoolExecutor] = {}
+
+
+def _use_cache_dir(path: str) -> None:
+    """A pool worker's start: its own ``SGD_CACHE_DIR``, never the directory of the test that
+    happened to start the pool (tests/conftest.py gives every test its own)."""
+    os.environ["SGD_CACHE_DIR"] = path
+
+
+def _pool(n: int) -> ProcessPoolExecutor:
+    """The session's pool of ``n`` worker processes (made at the first batch, ended at exit)."""
+    pool = _POOL.get(n)
+    if pool is None:
+        cache_dir = tempfile.mkdtemp(prefix="sgd-pool-cache-")
+        pool = _POOL[n] = ProcessPoolExecutor(n, initializer=_use_cache_dir, initargs=(cache_dir,))
+        # atexit runs last in, first out: the pool ends before its cache is removed
+        atexit.register(shutil.rmtree, cache_dir, ignore_errors=True)
+        atexit.register(pool.shutdown, wait=True, cancel_futures=True)
+    return pool
+
+
 def batch(fn: Callable[[Any], Any], jobs: Iterable[Any]) -> list[Any]:
     """``[fn(job) for job in jobs]``, on :func:`workers` processes; a job that raised fails the test."""
     jobs = list(jobs)
@@ -94,8 +125,12 @@ def batch(fn: Callable[[Any], Any], jobs: Iterable[Any]) -> list[Any]:
     if n == 1:
         out = [guarded(j) for j in jobs]
     else:
-        with ProcessPoolExecutor(n) as pool:
-            out = list(pool.map(guarded, jobs, chunksize=max(1, len(jobs) // (4 * n))))
+        try:
+            out = list(_pool(n).map(guarded, jobs, chunksize=max(1, len(jobs) // (4 * n))))
+        except BrokenProcessPool:
+            # a worker died (killed, out of memory): the next batch gets a fresh pool; this one fails
+            _POOL.pop(n).shutdown(wait=False, cancel_futures=True)
+            raise
     failed = [r for r in out if isinstance(r, dict) and "error" in r]
     assert not failed, failed[0]["error"]
     return out
