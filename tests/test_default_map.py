@@ -43,4 +43,5 @@ def test_shipped_graph_is_current(park_mesh) -> None:
 def test_load_map_default_has_addresses() -> None:
     loaded = load_map()
     assert loaded.addresses is not None and loaded.addresses.lookup("Berliner Tor 21").nodes
-    assert loaded.graph.n_nodes == 5459  # issue 16: footway areas walked inside; issue 18: Steindamm's sidewalks
+    assert loaded.graph.n_nodes == 5482  # issue 16: footway areas walked inside; issue 18: Steindamm's sidewalks
+    # (tagged), and the assumed sidewalks of the untagged Steindamm and Lübeckertordamm stubs

@@ -68,11 +68,26 @@ roads:
   # sidewalk=no|none: that side is not walkable; a road with no sidewalk on any side is walked only as
   # highway.map says (residential on its carriageway, primary not at all).
   # A road with no sidewalk tag at all: the sides assumed to have a sidewalk, by OSM highway value
-  # (none|both). "none" = as highway.map says. A city whose sidewalks are simply not tagged
-  # (Monaco's extract) can say `primary: both` here — at the risk of sending a blind user along a road
-  # without one.
+  # (none|both). "none" = as highway.map says. Secondary and tertiary roads are collector streets:
+  # in a town they have sidewalks (OSRM's and GraphHopper's foot profiles walk them untagged;
+  # GraphHopper only avoids them, unless sidewalk=no), so sidewalks are assumed on both sides —
+  # marked inferred (sgd:inferred=yes on the generated sidewalks), priced with the hazard below,
+  # and crossed only at crossings and junctions like mapped ones (docs/cities.md). Primary and
+  # trunk roads are not assumed to have any (ring roads, expressways): a city that maps its
+  # boulevards untagged can add `primary: both`.
   untagged_sidewalks:
+    secondary: both
+    secondary_link: both
+    tertiary: both
+    tertiary_link: both
     "*": none
+  untagged_sidewalks_not_when:  # ... except on a road meeting one of these (tag conditions)
+    - {tunnel: [yes, building_passage, covered, avalanche_protector]}
+    - {motorroad: "yes"}
+    - {foot: use_sidepath}
+    # a road outside a town (a limit above 50 km/h: a country road has a verge, not a sidewalk)
+    - {maxspeed: {re: "^ *([6-9][0-9]|[1-9][0-9][0-9])( *(km/h|kmh))? *$|^ *([4-9][0-9]) *mph|rural|motorway|trunk|^none$"}}
+  inferred_sidewalk_hazard: 1.0  # hazard of an assumed sidewalk (like a cycleway): profiles weigh it
   sidewalk_width_m: 2.0        # a sidewalk without sidewalk[:<side>]:width
   lane_width_m: 3.0            # carriageway = lanes × this when width=* is not mapped
   width_m:                     # carriageway width when neither width=* nor lanes=* is mapped

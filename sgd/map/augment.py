@@ -107,6 +107,10 @@ class RoadRules:
 
     carriageway: frozenset[str] = frozenset()
     untagged_sidewalks: Mapping[str, str] = field(default_factory=lambda: MappingProxyType({"*": "none"}))
+    #: no sidewalk is assumed on an untagged road meeting one of these (a road tunnel)
+    untagged_not_when: tuple[TagCondition, ...] = ()
+    #: the hazard of an assumed (inferred) sidewalk: the profile's ``hazard`` factor weighs it
+    inferred_hazard: float = 0.0
     sidewalk_width_m: float = 2.0
     lane_width_m: float = 3.0
     width_m: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({"*": 6.0}))
@@ -346,6 +350,7 @@ def _road_rules(obj: Any, source: str) -> RoadRules:
             raise RulesError(f"{where}.untagged_sidewalks.{key}: expected none or both, got {text!r}")
         untagged_map[osm_string(key, what=f"{where}.untagged_sidewalks")] = text
     untagged_map.setdefault("*", "none")
+    not_when = _conditions(obj.get("untagged_sidewalks_not_when") or [], f"{where}.untagged_sidewalks_not_when")
     tables = {}
     for key in ("width_m", "lanes", "maxspeed_kmh"):
         table = _table(obj.get(key) or {"*": 1.0}, f"{where}.{key}", allowed=None, nullable=False)
@@ -359,6 +364,8 @@ def _road_rules(obj: Any, source: str) -> RoadRules:
     return RoadRules(
         carriageway=frozenset(osm_string(v, what=f"{where}.carriageway") for v in carriageway),
         untagged_sidewalks=MappingProxyType(untagged_map),
+        untagged_not_when=not_when,
+        inferred_hazard=_number(obj.get("inferred_sidewalk_hazard", 0.0), f"{where}.inferred_sidewalk_hazard"),
         sidewalk_width_m=_number(obj.get("sidewalk_width_m", 2.0), f"{where}.sidewalk_width_m"),
         lane_width_m=_number(obj.get("lane_width_m", 3.0), f"{where}.lane_width_m"),
         width_m=tables["width_m"],
@@ -628,11 +635,16 @@ _SIDEWALK_VALUE = {
 
 
 def _sidewalk_sides(
-    tags: Mapping[str, str], untagged: Mapping[str, str], highway: str
+    tags: Mapping[str, str],
+    untagged: Mapping[str, str],
+    highway: str,
+    *,
+    not_when: tuple[TagCondition, ...] = (),
 ) -> tuple[str | None, str | None]:
     """(left, right): ``yes``, ``no``, ``separate`` or None (unknown) from sidewalk[:side]=*.
 
-    A road without any sidewalk tag gets what ``roads.untagged_sidewalks`` says for its class.
+    A road without any sidewalk tag gets what ``roads.untagged_sidewalks`` says for its class,
+    unless it meets one of ``not_when`` (``roads.untagged_sidewalks_not_when``: a road tunnel).
     """
     left: str | None = None
     right: str | None = None
@@ -656,7 +668,11 @@ def _sidewalk_sides(
                 left = value
             else:
                 right = value
-    if not tagged and untagged.get(highway, untagged.get("*", "none")) == "both":
+    if (
+        not tagged
+        and untagged.get(highway, untagged.get("*", "none")) == "both"
+        and not any(c.holds(tags) for c in not_when)
+    ):
         return "yes", "yes"
     return left, right
 
@@ -767,7 +783,9 @@ class _Augmenter:
                     )
             if osm_highway in rules.roads.carriageway:
                 self._road(edit, osm_highway)
-                sides = _sidewalk_sides(edit.view, rules.roads.untagged_sidewalks, osm_highway)
+                sides = _sidewalk_sides(
+                    edit.view, rules.roads.untagged_sidewalks, osm_highway, not_when=rules.roads.untagged_not_when
+                )
                 if "yes" in sides:
                     blocking = next((c for c in rules.not_walkable if c.holds(edit.view)), None)
                     if blocking is not None:
@@ -830,6 +848,9 @@ class _Augmenter:
         edit.extra["sgd:sidewalk"] = "both" if left and right else ("left" if left else "right")
         tagged = any(k == "sidewalk" or k.startswith("sidewalk:") for k in tags)
         edit.extra["sgd:sidewalk:source"] = "osm" if tagged else "rule"
+        if not tagged and roads.inferred_hazard > 0:
+            # an assumed sidewalk may not exist: the profile's hazard factor weighs the doubt
+            edit.extra["sgd:sidewalk:hazard"] = format_number(roads.inferred_hazard)
         for side, present in (("left", left), ("right", right)):
             if not present:
                 continue

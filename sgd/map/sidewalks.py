@@ -220,8 +220,9 @@ def expand_sidewalks(data: OsmData, *, next_id: int) -> SidewalkExpansion:
 
     New nodes and ways get ids from ``next_id`` on (the mesh's generated-id range).
     """
-    ways = data.ways
     nodes = data.nodes
+    adjusted = _mapped_sides_of_inferred(data)
+    ways = {**data.ways, **adjusted} if adjusted else data.ways
     roads = {w.id: w for w in ways.values() if _is_car_road(w.tags) and len(w.nodes) > 1}
     sidewalk_roads = [w for w in roads.values() if w.tags.get("sgd:walkable") == "sidewalk"]
     walk_ways = {w.id: w for w in ways.values() if _walked(w.tags)}
@@ -235,7 +236,7 @@ def expand_sidewalks(data: OsmData, *, next_id: int) -> SidewalkExpansion:
             node_walks.setdefault(ref, []).append(w.id)
     new_nodes: dict[int, Node] = {}
     new_ways: dict[int, Way] = {}
-    replaced: dict[int, Way] = {}
+    replaced: dict[int, Way] = dict(adjusted)
     node_tags: dict[int, dict[str, str]] = {}  # crossing kinds set on existing nodes
     result = SidewalkExpansion(data=data, next_id=next_id, roads=len(sidewalk_roads))
     ids = [next_id]
@@ -296,14 +297,18 @@ def expand_sidewalks(data: OsmData, *, next_id: int) -> SidewalkExpansion:
             near.update(r for r in walk_ways[walk_id].nodes if r in nodes)
         for road_id in node_roads.get(ref, ()):
             near.update(r for r in roads[road_id].nodes if r in nodes)
+    near.update(r for w in roads.values() if not _off_ground(w.tags) for r in w.nodes if r in nodes)
     near_ids = sorted(near)
     xs, ys = frame.to_xy(np.array([nodes[r].lat for r in near_ids]), np.array([nodes[r].lon for r in near_ids]))
     xy_cache.update(zip(near_ids, zip(xs.tolist(), ys.tolist(), strict=True), strict=True))
+
+    carriageways = _Carriageways(roads, nodes, xy)
 
     def to_node(x: float, y: float, tags: dict[str, str] | None = None) -> int:
         la, lo = frame.to_latlon(np.array([x]), np.array([y]))
         node_id = new_id()
         new_nodes[node_id] = Node(node_id, round(float(la[0]), 9), round(float(lo[0]), 9), tags or {})
+        xy_cache[node_id] = (x, y)
         return node_id
 
     # corner of sector k at node j: corner_at[(j, k)]; arms[j] sorted by angle
@@ -338,6 +343,8 @@ def expand_sidewalks(data: OsmData, *, next_id: int) -> SidewalkExpansion:
         for k, arm in enumerate(arms):
             arm_index[(j, arm.neighbour, arm.way, arm.forward)] = k
         _place_corners(j, jx, jy, arms, roads, corner_at, to_node)
+        if not any(_off_ground(roads[a.way].tags) for a in arms):
+            _drop_corners_on_carriageways(j, arms, corner_at, new_nodes, carriageways)
         corners = [corner_at[(j, k)] for k in range(_sector_count(arms)) if (j, k) in corner_at]
         if corners:
             result.corners[j] = corners
@@ -346,6 +353,7 @@ def expand_sidewalks(data: OsmData, *, next_id: int) -> SidewalkExpansion:
     for road in sidewalk_roads:
         left, right = _way_sides(road.tags)
         refs = [r for r in road.nodes if r in arms_at]
+        ground = not _off_ground(road.tags)
         for side, present in (("left", left), ("right", right)):
             if not present:
                 continue
@@ -364,7 +372,9 @@ def expand_sidewalks(data: OsmData, *, next_id: int) -> SidewalkExpansion:
                 else:
                     cu = corner_at.get((u, _sector_right(ku, nu)))
                     cv = corner_at.get((v, _sector_left(kv, nv)))
-                if cu is None or cv is None or cu == cv:
+                if cu is None or cv is None or cu == cv or (ground and carriageways.crossed(cu, cv)):
+                    # no corner there, or the stretch would run across a carriageway (a sharp bend,
+                    # the wedge between two roads meeting at a flat angle): the sidewalk ends
                     _flush(chain, road, side, new_ways, new_id, result)
                     chain = []
                     continue
@@ -473,6 +483,174 @@ def expand_sidewalks(data: OsmData, *, next_id: int) -> SidewalkExpansion:
     result.data = _with(data, new_nodes, new_ways, replaced, node_tags)
     result.next_id = ids[0]
     return result
+
+
+#: Tags that put a road on another level than the ground: its carriageway is not in the way.
+_OTHER_LEVEL = ("bridge", "tunnel", "covered")
+#: A corner whose middle lies more than this far inside a carriageway (metres) is not placed.
+_INSIDE_TOLERANCE_M = 0.3
+
+
+def _off_ground(tags: dict[str, str]) -> bool:
+    """Whether a road is on a bridge, in a tunnel or on another layer."""
+    return any(tags.get(k, "no") != "no" for k in _OTHER_LEVEL) or tags.get("layer", "0") not in ("0", "")
+
+
+class _Carriageways:
+    """The centrelines of the car roads at ground level, with their half widths (the sidewalk guard).
+
+    A generated sidewalk must neither lie on a carriageway nor run across one: at a sharp bend or
+    in the wedge between two roads meeting at a flat angle, the mitred corners (and the stretches
+    between them) can land on the carriageway of the other road, and a route along them would
+    cross it where no crossing is.
+    """
+
+    def __init__(self, roads: dict[int, Way], nodes: dict[int, Node], xy: Any) -> None:
+        import shapely
+
+        self._shapely = shapely
+        lines: list[Any] = []
+        half: list[float] = []
+        for way in roads.values():
+            if _off_ground(way.tags):
+                continue
+            width = _num(way.tags, "sgd:road:width", 6.0) / 2.0
+            for u, v in itertools.pairwise([r for r in way.nodes if r in nodes]):
+                if u != v:
+                    lines.append(shapely.LineString([xy(u), xy(v)]))
+                    half.append(width)
+        self._lines = lines
+        self._half = np.array(half)
+        self._tree = shapely.STRtree(lines)
+        self._xy = xy
+
+    def inside(self, node: int) -> bool:
+        """Whether the (generated or OSM) node lies more than the tolerance inside any carriageway."""
+        point = self._shapely.Point(self._xy(node))
+        near = self._tree.query(point, predicate="dwithin", distance=float(self._half.max(initial=0.0)))
+        return any(self._lines[k].distance(point) < self._half[k] - _INSIDE_TOLERANCE_M for k in near.tolist())
+
+    def crossed(self, a: int, b: int) -> bool:
+        """Whether the straight stretch between two nodes crosses a road's centreline."""
+        line = self._shapely.LineString([self._xy(a), self._xy(b)])
+        return bool(self._tree.query(line, predicate="intersects").size)
+
+
+def _drop_corners_on_carriageways(
+    j: int,
+    arms: list[_Arm],
+    corner_at: dict[tuple[int, int], int],
+    new_nodes: dict[int, Node],
+    carriageways: _Carriageways,
+) -> None:
+    """Remove the corners of node ``j`` that lie on a carriageway (mitred into the next road).
+
+    Their sidewalks end at the corners before; a footway meeting the road there joins the road
+    node itself, which becomes a crossing node (crossed, priced, at the node).
+    """
+    for k in range(_sector_count(arms)):
+        corner = corner_at.get((j, k))
+        if corner is None:
+            continue
+        if carriageways.inside(corner):
+            del corner_at[(j, k)]
+            del new_nodes[corner]
+
+
+#: OSM highway values of a way that can be a separately mapped sidewalk (not a cycle track).
+_SIDEWALK_LIKE = frozenset({"footway", "path", "pedestrian"})
+#: How far beyond the kerb a mapped footway along an assumed sidewalk's side may run (metres).
+_MAPPED_SIDE_BAND_M = 12.0
+#: The largest angle (degrees) between the road and a footway that runs along it.
+_MAPPED_SIDE_ANGLE_DEG = 30.0
+#: The share of the road's length along which a side must have such a footway to count as mapped.
+_MAPPED_SIDE_SHARE = 0.5
+#: The spacing of the sample points along the road (metres).
+_MAPPED_SIDE_STEP_M = 3.0
+
+
+def _mapped_sides_of_inferred(data: OsmData) -> dict[int, Way]:
+    """Roads whose assumed sidewalks (``sgd:sidewalk:source=rule``) are already mapped as footways.
+
+    A side along which a footway (``highway=footway|path|pedestrian``) runs, within 12 m beyond
+    the kerb and within 30° of the road's direction, for at least half of the road's length, has
+    its sidewalk mapped separately (what ``sidewalk=separate`` would say): no sidewalk is assumed
+    there, or the mapped footway would get a second one beside it. Returns the roads whose sides
+    change (``sgd:sidewalk`` narrowed; with no side left, ``sgd:walkable=no`` as for
+    ``sidewalk=separate``, reason in ``sgd:sidewalk:mapped``).
+    """
+    nodes = data.nodes
+    inferred = [
+        w
+        for w in data.ways.values()
+        if w.tags.get("sgd:walkable") == "sidewalk" and w.tags.get("sgd:sidewalk:source") == "rule"
+    ]
+    if not inferred:
+        return {}
+    import shapely
+
+    walks = [
+        w
+        for w in data.ways.values()
+        if w.tags.get("sgd:orig:highway", w.tags.get("highway")) in _SIDEWALK_LIKE
+        and w.tags.get("sgd:walkable") != "no"
+        and not _is_car_road(w.tags)
+    ]
+    refs = sorted({r for w in [*inferred, *walks] for r in w.nodes if r in nodes})
+    frame = LocalFrame.around(np.array([nodes[r].lat for r in refs]), np.array([nodes[r].lon for r in refs]))
+    xs, ys = frame.to_xy(np.array([nodes[r].lat for r in refs]), np.array([nodes[r].lon for r in refs]))
+    at = dict(zip(refs, zip(xs.tolist(), ys.tolist(), strict=True), strict=True))
+    seg_a: list[tuple[float, float]] = []
+    seg_b: list[tuple[float, float]] = []
+    for w in walks:
+        for u, v in itertools.pairwise([r for r in w.nodes if r in at]):
+            if at[u] != at[v]:
+                seg_a.append(at[u])
+                seg_b.append(at[v])
+    if not seg_a:
+        return {}
+    a, b = np.array(seg_a), np.array(seg_b)
+    tree = shapely.STRtree(shapely.linestrings(np.stack([a, b], axis=1)))
+    direction = (b - a) / np.linalg.norm(b - a, axis=1)[:, None]
+    cos_max = math.cos(math.radians(_MAPPED_SIDE_ANGLE_DEG))
+    out: dict[int, Way] = {}
+    for road in inferred:
+        points = [at[r] for r in road.nodes if r in at]
+        half = _num(road.tags, "sgd:road:width", 6.0) / 2.0
+        covered = {"left": 0, "right": 0}
+        samples = 0
+        for p, q in itertools.pairwise(points):
+            length = math.hypot(q[0] - p[0], q[1] - p[1])
+            if length < 0.05:
+                continue
+            tx, ty = (q[0] - p[0]) / length, (q[1] - p[1]) / length
+            for k in range(max(1, round(length / _MAPPED_SIDE_STEP_M))):
+                f = (k + 0.5) / max(1, round(length / _MAPPED_SIDE_STEP_M))
+                cx, cy = p[0] + f * (q[0] - p[0]), p[1] + f * (q[1] - p[1])
+                samples += 1
+                for side, sign in (("left", 1.0), ("right", -1.0)):
+                    mid = half + _MAPPED_SIDE_BAND_M / 2.0
+                    probe = shapely.Point(cx - sign * ty * mid, cy + sign * tx * mid)
+                    hits = tree.query(probe, predicate="dwithin", distance=_MAPPED_SIDE_BAND_M / 2.0)
+                    if any(abs(direction[h, 0] * tx + direction[h, 1] * ty) >= cos_max for h in hits.tolist()):
+                        covered[side] += 1
+        if not samples:
+            continue
+        left, right = _way_sides(road.tags)
+        keep_left = left and covered["left"] < _MAPPED_SIDE_SHARE * samples
+        keep_right = right and covered["right"] < _MAPPED_SIDE_SHARE * samples
+        if (keep_left, keep_right) == (left, right):
+            continue
+        tags = dict(road.tags)
+        mapped = [s for s, kept, had in (("left", keep_left, left), ("right", keep_right, right)) if had and not kept]
+        tags["sgd:sidewalk:mapped"] = ";".join(mapped)
+        if keep_left or keep_right:
+            tags["sgd:sidewalk"] = "both" if keep_left and keep_right else ("left" if keep_left else "right")
+        else:
+            tags["sgd:walkable"] = "no"
+            del tags["sgd:sidewalk"]
+        out[road.id] = Way(road.id, list(road.nodes), tags, dict(road.meta))
+    return out
 
 
 def _passes(way: Way, node_id: int) -> bool:
@@ -613,11 +791,13 @@ def _flush(
         "surface": tags.get("sgd:sidewalk:surface", "paving_stones"),
         "width": format_number(_num(tags, f"sgd:sidewalk:{side}:width", 2.0)),
         "slope": tags.get("sgd:sidewalk:slope", "0"),
-        "hazard": "0",
+        "hazard": tags.get("sgd:sidewalk:hazard", "0"),
         "sgd:source:width": "sidewalk",
         "sgd:sidewalk_of": str(road.id),
         "sgd:side": side,
     }
+    if tags.get("sgd:sidewalk:source") == "rule":
+        way_tags["sgd:inferred"] = "yes"  # assumed by roads.untagged_sidewalks, not mapped
     if tags.get("name"):
         way_tags["name"] = tags["name"]
     if tags.get("sgd:closed") == "yes":
