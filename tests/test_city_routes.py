@@ -1,8 +1,9 @@
 """Issue 18 acceptance on two real cities (tests/data/osm): connected, direct, and roads crossed
 only at crossings and junctions — through the real pipeline (augment → mesh → route).
 
-- Monaco (2012): tags no sidewalks at all, so its primary and secondary roads are not walked (an
-  untagged main road is not walkable by default); footways across them are unmarked crossings.
+- Monaco (2012): tags no sidewalks at all: its secondary and tertiary roads get assumed sidewalks
+  (``roads.untagged_sidewalks``), its primary roads are not walked; footways across them are
+  unmarked crossings.
 - Paris (valhalla's test extract, 2.1 × 1.4 km of the 3rd/4th/11th arrondissements): 974 mapped
   crossings, tactile paving, signals with sound, a few roads with ``sidewalk=*``, most not.
 
@@ -58,7 +59,8 @@ def test_monaco_largest_part_holds_95_percent_of_routable_addresses(monaco: tupl
     entries, inside = city.largest_part_share(result)
     assert len(entries) == 26  # with addr:street, one named by its associatedStreet relation
     assert len(inside) == 25  # 96 %
-    # the one outside: on a footway of the Rock cut off by untagged main roads
+    # the one outside: on a footway of the Rock cut off by untagged primary roads (not assumed to
+    # have sidewalks by default; with `primary: both` it is inside, docs/cities.md)
     assert [e.address for e in entries if e not in inside] == ["Avenue saint laurent 3"]
 
 
@@ -67,15 +69,16 @@ def test_monaco_routes_are_as_direct_as_its_street_network_allows(monaco: tuple[
     distinct nodes of the largest part: 105 pairs, all taken. Its own street network — every
     highway way, motorway tunnels and steps included — gives 1.50 for them (the Rock's cliffs,
     the harbours of Fontvieille and La Condamine): 1.4 cannot be reached on this extract by any
-    walking route. sgd's walkable graph gives 1.88: the rest is the detour of not walking main
-    roads that tag no sidewalk (docs/cities.md)."""
+    walking route. sgd's walkable graph gives 1.65 (1.88 before sidewalks were assumed on
+    untagged secondary and tertiary roads): the rest is the detour of not walking the untagged
+    primary roads (with `primary: both`: 1.49, docs/cities.md)."""
     augmented, result = monaco
     pairs = city.sample_address_pairs(result)
     assert len(pairs) == 105 and len({frozenset(p) for p in pairs}) == 105
     network = city.street_network_ratio_p50(augmented, result, pairs)
     ours = city.walk_ratio_p50(result, pairs)
     assert network > 1.4  # the whole street network already misses 1.4
-    assert ours == pytest.approx(1.878, abs=0.005)
+    assert ours == pytest.approx(1.654, abs=0.005)
     assert network == pytest.approx(1.502, abs=0.005)
 
 
@@ -91,32 +94,29 @@ def test_monaco_no_route_crosses_a_road_except_at_a_crossing_or_junction(
 # -- Paris --------------------------------------------------------------------------------------
 
 
-def test_paris_largest_part_holds_the_addresses_but_three_cut_off_by_untagged_main_roads(
-    paris: tuple[OsmData, MeshResult],
-) -> None:
-    """51 of 54 (94.4 %), below the 95 % asked: the three outside are on pieces of footway that
-    only untagged secondary roads (not walked by default) join to the rest — the Arts et Métiers
-    block between Rue de Turbigo and Rue Réaumur, whose crossings lead to sidewalks nobody mapped,
-    and Rue du Cloître Saint-Merri, a pedestrian street ending at Rue du Renard."""
+def test_paris_largest_part_holds_every_address(paris: tuple[OsmData, MeshResult]) -> None:
+    """54 of 54. Before sidewalks were assumed on untagged secondary and tertiary roads, three were
+    cut off (51 of 54, 94.4 %): Rue de Turbigo 55 and 57, on a pedestrian area in the wedge between
+    Rue de Turbigo and Rue Réaumur joined to no way, and Rue du Cloître Saint-Merri 4, a pedestrian
+    street ending at Rue du Renard. The assumed sidewalks of those roads reach them."""
     _, result = paris
     entries, inside = city.largest_part_share(result)
     assert len(entries) == 54
-    assert [e.address for e in entries if e not in inside] == [
-        "Rue de Turbigo 55",
-        "Rue de Turbigo 57",
-        "Rue du Cloître Saint-Merri 4",
-    ]
+    assert len(inside) == 54
+    for address in ("Rue de Turbigo 55", "Rue de Turbigo 57", "Rue du Cloître Saint-Merri 4"):
+        assert address in {e.address for e in inside}
 
 
 def test_paris_routes_are_direct(paris: tuple[OsmData, MeshResult]) -> None:
-    """200 seeded pairs of the 51 addresses' nodes: p50 1.43 (the street network: 1.28), just above
-    the 1.4 asked, for the detours around untagged main roads (docs/cities.md)."""
+    """200 seeded pairs of the 54 addresses' nodes: p50 1.31 (the street network: 1.26), within the
+    1.4 asked (1.43 before sidewalks were assumed on untagged secondary and tertiary roads)."""
     augmented, result = paris
     pairs = city.sample_address_pairs(result)
     assert len(pairs) == 200
     ratios = city.walk_ratios(result, pairs)
     assert len(ratios) == 200  # every pair of the largest part routes
-    assert float(np.median(ratios)) == pytest.approx(1.427, abs=0.005)
+    assert float(np.median(ratios)) == pytest.approx(1.313, abs=0.005)
+    assert float(np.median(ratios)) <= 1.4
     assert city.street_network_ratio_p50(augmented, result, pairs) < 1.3
 
 

@@ -7,6 +7,7 @@ docs/cities.md come from these functions.
 - :func:`largest_part_share` — street addresses with a node in the largest walkable part.
 - :func:`sample_address_pairs` — seeded pairs of street addresses in that part.
 - :func:`walk_ratio_p50` — p50 of the shortest walkable path ÷ straight line for the pairs.
+- :func:`profile_route_ratios` — the same for the routes a profile chooses (its costs and limits).
 - :func:`street_network_ratio_p50` — the same on every ``highway`` way of the raw OSM data.
 - :func:`find_bad_road_crossings` — routes whose edges cross a road that is not walked anywhere
   but at a crossing node, a node of the road (a junction), or another level.
@@ -113,6 +114,29 @@ def walk_ratios(result: MeshResult, pairs: Iterable[Pair]) -> list[float]:
 
 def walk_ratio_p50(result: MeshResult, pairs: Sequence[Pair]) -> float:
     return float(np.median(walk_ratios(result, pairs)))
+
+
+def profile_route_ratios(result: MeshResult, pairs: Iterable[Pair], *, profile: Profile) -> tuple[list[float], int]:
+    """(route length ÷ straight line of each pair ``profile`` routes, pairs it finds no route for).
+
+    The route is the profile's cheapest (its costs and hard limits: the default profile does not
+    take steps), not the shortest path; its length is what the user walks."""
+    from sgd.routing.router import NoRouteError
+
+    g = result.graph
+    router = Router(g)
+    ratios: list[float] = []
+    missing = 0
+    for a, b in pairs:
+        straight = _straight_m(g, a, b)
+        try:
+            route = router.route(str(b), start=str(a), profile=profile, at=0.0)
+        except NoRouteError:
+            missing += 1
+            continue
+        if straight > 1.0:
+            ratios.append(route.length_m / straight)
+    return ratios, missing
 
 
 def street_network_ratios(augmented: OsmData, result: MeshResult, pairs: Sequence[Pair]) -> list[float]:
