@@ -508,12 +508,17 @@ class LogicalConsistencyChecks(ValidatorBase):
             if i < 0:
                 continue
             unjoined += 1
-            what = "not on any road" if not on_road else "on a road but on no footway (and the road tags no sidewalk)"
+            if on_road:
+                # the mapping is incomplete either way; sgd's mesh still crosses there when it assumes
+                # the road's sidewalks (augment's roads.untagged_sidewalks: secondary, tertiary)
+                what = (
+                    "on a road but on no footway (and the road tags no sidewalk): a walker can use it only "
+                    "from sidewalks sgd assumes (roads.untagged_sidewalks)"
+                )
+            else:
+                what = "not on any road: a walker cannot use it to cross"
             self.add(
-                "crossing-unjoined",
-                [f"node/{node_id}"],
-                self.node_position(i),
-                f"crossing node {node_id} is {what}: a walker cannot use it to cross",
+                "crossing-unjoined", [f"node/{node_id}"], self.node_position(i), f"crossing node {node_id} is {what}"
             )
         return {"separate_sidewalks_missing": missing, "crossings_unjoined": unjoined}
 
