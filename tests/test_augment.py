@@ -41,7 +41,7 @@ NOW = dt.datetime(2026, 1, 15, 12, 0, tzinfo=dt.UTC)
 #             │
 #            103 steps
 #             │
-#             8 ══105 secondary══ 10 ──108 highway=bogus── 12
+#             8 ══105 primary════ 10 ──108 highway=bogus── 12
 #
 # 100 footway: sett, "1.0 m", 5%     101 path: "2,5", up, lit=no      102 cycleway: fine_gravel, "150 cm", -3°
 # 103 steps: 3', down                104 residential                  106 service=driveway: concrete
@@ -73,7 +73,7 @@ SKETCH_OSM = b"""<?xml version='1.0' encoding='UTF-8'?>
   <way id='103'><nd ref='6' /><nd ref='8' />
     <tag k='highway' v='steps' /><tag k='incline' v='down' /><tag k='width' v="3'" /></way>
   <way id='104'><nd ref='6' /><nd ref='7' /><nd ref='9' /><tag k='highway' v='residential' /><tag k='name' v='Teststra\xc3\x9fe' /></way>
-  <way id='105'><nd ref='8' /><nd ref='10' /><tag k='highway' v='secondary' /></way>
+  <way id='105'><nd ref='8' /><nd ref='10' /><tag k='highway' v='primary' /></way>
   <way id='106'><nd ref='4' /><nd ref='11' />
     <tag k='highway' v='service' /><tag k='service' v='driveway' /><tag k='surface' v='concrete' /></way>
   <way id='107'><nd ref='5' /><nd ref='6' /><tag k='highway' v='footway' /><tag k='surface' v='moon' /><tag k='width' v='wide' /></way>
@@ -162,8 +162,8 @@ def test_ways_get_exact_tags(sketch_result) -> None:
     }
     # a car road: its carriageway for sidewalks and crossings (roads: in the rules), not walked itself
     assert ways[105].tags == {
-        "highway": "secondary", "sgd:road:width": "7.5", "sgd:road:lanes": "2", "sgd:road:maxspeed": "50",
-        "sgd:walkable": "no",
+        "highway": "primary", "sgd:road:width": "9", "sgd:road:lanes": "2", "sgd:road:maxspeed": "50",
+        "sgd:walkable": "no",  # untagged primary: no sidewalk assumed (secondary would get them)
     }  # fmt: skip
     assert ways[108].tags == {"highway": "bogus", "sgd:walkable": "no"}
     tags106 = ways[106].tags
@@ -202,7 +202,7 @@ def test_nodes_get_exact_tags(sketch_result) -> None:
 def test_summary_counts(sketch_result) -> None:
     summary = sketch_result.summary.as_dict()
     assert summary["ways"] == {
-        "walkable": 7, "sidewalk_roads": 0, "not_walkable": {"highway=bogus": 1, "highway=secondary": 1}
+        "walkable": 7, "sidewalk_roads": 0, "not_walkable": {"highway=bogus": 1, "highway=primary": 1}
     }  # fmt: skip
     assert summary["sources"]["surface"] == {"mapped": 3, "default": 4}
     assert summary["sources"]["width"] == {"parsed": 4, "default": 3}
@@ -215,7 +215,7 @@ def test_summary_counts(sketch_result) -> None:
     assert summary["unparsed"] == {"width": {"wide": 1}}
     assert summary["hazard_rules"] == {"cycleway": 1, "driveway": 1, "unlit": 1}
     assert sketch_result.summary.lines()[:3] == [
-        "7 walkable ways; not walkable: highway=bogus 1, highway=secondary 1",
+        "7 walkable ways; not walkable: highway=bogus 1, highway=primary 1",
         "highway: 5 osm, 2 mapped (cycleway→footway 1, path→footway 1), unknown: 'bogus' 1",
         "surface: 3 mapped (concrete→asphalt 1, fine_gravel→compacted 1, sett→cobblestone 1), 4 default, unknown: 'moon' 1",
     ]
@@ -519,9 +519,12 @@ def test_acceptance_every_walkable_way_is_complete(park: OsmData, park_result) -
         assert _plain_number(tags["hazard"]) >= 0
         for key in WAY_ATTRIBUTES:
             assert tags[f"sgd:source:{key}"] in SOURCES
-    others = [w for w in highway_ways if w.tags.get("sgd:walkable") == "no"]
-    assert {w.tags["highway"] for w in others} == {"secondary"}
-    assert all(rules.highway_map[w.tags["highway"]] is None for w in others)
+    # the four secondary roads are walked on sidewalks only (Steindamm's tagged, the stubs' assumed),
+    # never on their carriageway (highway.map: null)
+    on_sidewalks = [w for w in highway_ways if w.tags.get("sgd:walkable") == "sidewalk"]
+    assert {w.tags["highway"] for w in on_sidewalks} == {"secondary"} and len(on_sidewalks) == 4
+    assert all(rules.highway_map[w.tags["highway"]] is None for w in on_sidewalks)
+    assert not [w for w in highway_ways if w.tags.get("sgd:walkable") == "no"]
     assert len(walkable) == park_result.summary.walkable == 160
     for node in park_result.data.nodes.values():
         if "barrier" in node.tags:

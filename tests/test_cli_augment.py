@@ -32,7 +32,7 @@ def test_summary_on_stderr_exact(sketch_file: Path, tmp_path: Path, run_sgd) -> 
         "sgd: warning: way 107: unknown surface=moon; using the default\n"
         "sgd: warning: way 107: width=wide is not a plausible width; using the default\n"
         "sgd: warning: way 108: unknown highway=bogus (rules say: not walkable)\n"
-        "sgd augment: sketch.osm: 7 walkable ways; not walkable: highway=bogus 1, highway=secondary 1\n"
+        "sgd augment: sketch.osm: 7 walkable ways; not walkable: highway=bogus 1, highway=primary 1\n"
         "  highway: 5 osm, 2 mapped (cycleway→footway 1, path→footway 1), unknown: 'bogus' 1\n"
         "  surface: 3 mapped (concrete→asphalt 1, fine_gravel→compacted 1, sett→cobblestone 1), 4 default, "
         "unknown: 'moon' 1\n"

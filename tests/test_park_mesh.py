@@ -15,9 +15,9 @@ from sgd.osm.tags import ALLOWED_HIGHWAY, parse_number
 
 GEOD = Geod(ellps="WGS84")
 #: The park meshed (issues 5, 16, 18).
-COUNTS = {"nodes": 5459, "original": 570, "interpolated": 1294, "lane": 3595, "edges": 18966}
-CLAMPED = 76  # 47 + 4 at Steindamm's sidewalk corners + 25 on the areas' rings
-CHECKED = 631
+COUNTS = {"nodes": 5482, "original": 576, "interpolated": 1295, "lane": 3611, "edges": 19024}
+CLAMPED = 77  # 47 + 4 at Steindamm's sidewalk corners + 25 on the areas' rings + 1 on the assumed sidewalks
+CHECKED = 636  # 631 + the assumed sidewalks and crossings of the Steindamm and Lübeckertordamm stubs
 
 
 def test_counts_reported(park_mesh) -> None:
@@ -25,6 +25,7 @@ def test_counts_reported(park_mesh) -> None:
     counts = park_mesh.graph.counts()
     # issue 18: Steindamm (way 190163839, secondary, sidewalk=both) is walked on its two sidewalks: its
     # 15 m stub at the extract's north-west edge adds 8 corners and the two road ends (docs/cities.md);
+    # the assumed sidewalks of the untagged Steindamm and Lübeckertordamm stubs there 6 more nodes;
     # issue 16: the four footway areas are walked inside (sgd.map.areas): 4 rings, 30 links
     assert counts == COUNTS
     assert park_mesh.report.clamped_lane_nodes == CLAMPED
@@ -130,7 +131,7 @@ def test_walkable_ways_only_and_p10(park_augmented, park_mesh) -> None:
         for r in w.nodes
     }
     assert {int(v) for v in g.node_id[g.kind == NODE_CENTRE] if v < GENERATED_ID_BASE} <= walk
-    assert (g.node_id[g.kind == NODE_CENTRE] >= GENERATED_ID_BASE).sum() == 8
+    assert (g.node_id[g.kind == NODE_CENTRE] >= GENERATED_ID_BASE).sum() == 12  # 8 at Steindamm, 4 assumed
     widths = [
         parse_number(w.tags.get("width"))
         for w in park_augmented.ways.values()

@@ -349,6 +349,14 @@ def expand_sidewalks(data: OsmData, *, next_id: int) -> SidewalkExpansion:
         if corners:
             result.corners[j] = corners
 
+    # a road node whose corners all lay on a carriageway: what is joined to it (an address, a bus
+    # stop) moves to the corners of its neighbours along the road instead
+    for j, arms in arms_at.items():
+        if j not in result.corners:
+            near_corners = [c for arm in arms for c in result.corners.get(arm.neighbour, ())]
+            if near_corners:
+                result.corners[j] = list(dict.fromkeys(near_corners))
+
     # -- sidewalk chains ----------------------------------------------------------------------------
     for road in sidewalk_roads:
         left, right = _way_sides(road.tags)
