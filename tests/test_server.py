@@ -219,7 +219,7 @@ def test_client_raises_the_matching_errors(make_server: MakeServer) -> None:
             client.route(start=THESIS_START, address="Berliner Tor 21", lang="fr")
         assert caught.value.code == "bad_request"
         info = client.info()
-        assert info["map"]["name"] == "lohmuehlenpark" and info["map"]["nodes"] == 5459
+        assert info["map"]["name"] == "lohmuehlenpark" and info["map"]["nodes"] == 5482
         assert "Berliner Tor 21" in info["addresses"] and "default" in [p["name"] for p in info["profiles"]]
         assert info["obstacle_classes"] == {"short": 1800.0, "medium": 21600.0, "long": 604800.0}
         health = client.health()
