@@ -169,3 +169,68 @@ def test_a_way_along_the_wall_and_a_wall_in_the_way_keep_the_path() -> None:
     path = np.array([[0.0, -12.0], [0.0, -6.0], [0.0, 0.0]])
     other = np.array([[1.55, -6.0, 1.55, -0.5]])
     assert aim_at_door(path, (0.7, 0.0), wall, g, clearance=0.10, lead=5.0, others=other) is path
+
+
+# -- a route that leaves by a door (sgd.drive.doorway.leave_door, door_start) ------------------------
+#
+#        y (m)
+#        0 ┤ ━━━━━━━━━━━━━━━━●━━━━━━━━━━━━     the building's wall (y = 0), the door ● at x = 0.7
+#          │            ┃ ◀── the start: the footprint's rear 0.30 m from the wall
+#          │            ┃  the way, leaving the wall at x = 0 (its first point on the wall)
+#       −6 ┤            ┃
+#          └────────────┴─────────────── x (m)
+
+
+def test_a_way_that_begins_on_the_wall_begins_where_the_robot_can_stand() -> None:
+    import numpy as np
+
+    from sgd.drive.doorway import footprint_distance, leave_door
+
+    g = default_robot().geometry
+    wall = np.array([[-10.0, 0.0, 10.0, 0.0]])
+    wall_points = np.column_stack([np.linspace(-10.0, 10.0, 401), np.zeros(401)])
+    path = np.array([[0.0, 0.0], [0.0, -3.0], [0.0, -6.0]])
+    # facing along the path (south), the rear edge 0.10 m behind the axle lies on the wall
+    assert float(footprint_distance(0.0, 0.0, -np.pi / 2, g, wall_points).min()) == 0.0
+    left = leave_door(path, wall, g, clearance=0.30)
+    assert np.allclose(left[1:], path[1:]) and np.allclose(left[-1], path[-1])
+    first = float(footprint_distance(*left[0], -np.pi / 2, g, wall_points).min())
+    assert 0.30 <= first <= 0.36  # the first point that keeps it, not one further on
+    # a start that keeps the clearance already, or no wall: the path as it was
+    clear = np.array([[0.0, -1.0], [0.0, -6.0]])
+    assert leave_door(clear, wall, g, clearance=0.30) is clear
+    assert leave_door(path, np.zeros((0, 4)), g, clearance=0.30) is path
+
+
+def test_a_drive_from_the_door_on_the_outline_starts_in_front_of_it_without_contact() -> None:
+    """Berliner Tor 21 → the U Lohmühlenstraße entrance leaves by the door at the campus
+    outline's inner corner; its way's first point lies on the outline (0.08 m from the wall).
+    The route names the door it leaves by (``from.door``); the simulator puts the robot in
+    front of it (its footprint 0.30 m from the walls, facing along the route), where the drive
+    too starts it — before, on the outline: ``truth.contact`` at the start. The first 20 s."""
+    import numpy as np
+
+    from tests.helpers.park import VALIDATION_POINTS
+
+    dest = VALIDATION_POINTS["U Lohmühlenstraße entrance"]
+    route = kit.park_routes().route("Berliner Tor 21", dest, profile=None)
+    assert route["from"]["door"] is not None and route["from"]["door"]["distance_m"] <= 1.0
+    res = run_headless(
+        Scenario(seed=1, gnss=GnssConfig(model="rtk")),
+        dest,
+        start="Berliner Tor 21",
+        routes=kit.park_routes(),
+        robot=default_robot(),
+        low_barriers=kit.park_barriers(),
+        world=kit.park_world(),
+        landmarks=_landmarks(),
+        duration=20.0,
+    )
+    clearance = res.trace.array("clearance")
+    first = clearance[np.isfinite(clearance)]
+    assert first.size and float(first[0]) >= 0.25, first[:5]  # the world's wall, not the map's: a few cm apart
+    assert not res.contact, float(first.min())
+    assert res.state == "driving" and res.drive.replans == 0, res.drive.detail
+    # and it went: along the route, away from the door
+    x, y = res.trace.array("true_x"), res.trace.array("true_y")
+    assert float(np.hypot(x[-1] - x[0], y[-1] - y[0])) > 5.0

@@ -49,9 +49,9 @@ def test_l1_the_twenty_validation_routes_with_rtk(rtk_drives: list[dict]) -> Non
     for d in rtk_drives:
         _a, b = d["pair"]
         assert d["state"] == "arrived", d
-        # never touching anything; a start on the outline touches it where the test puts the robot
-        assert d["contact_en_route"] is False, d
-        assert d["contact"] is False or d["contact_at_start"], d
+        # never touching anything, from the start on: a route that leaves by a door whose way
+        # begins on its wall starts where a robot at the door stands (sgd.drive.doorway.door_start)
+        assert d["contact"] is False, d
         if b in DOOR_DESTINATIONS:
             assert d["door_distance"] is not None and d["door_distance"] <= 1.0, d
         else:

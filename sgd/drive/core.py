@@ -51,7 +51,15 @@ from sgd.drive.announce import Announcement, Announcer
 from sgd.drive.battery import BatteryMonitor, BatteryRefusedError, TripCheck, check_trip, route_energy_wh
 from sgd.drive.clock import DriveClock
 from sgd.drive.crosscheck import CrossCheckConfig, SensorCrossCheck
-from sgd.drive.doorway import DoorRule, aim_at_door, door_walls, footprint_distance, trim_to_door
+from sgd.drive.doorway import (
+    DoorRule,
+    aim_at_door,
+    door_start,
+    door_walls,
+    footprint_distance,
+    leave_door,
+    trim_to_door,
+)
 from sgd.drive.ekf import Estimate, FilterConfig, Localizer, PoseMeasurement
 from sgd.drive.follow import FollowCommand, FollowerConfig, PathFollower
 from sgd.drive.gnsssky import SkyConfig, SkyMask
@@ -448,6 +456,11 @@ class Drive:
         # an address or node: the map says where it is (only a local map can route from one)
         route = self.routes.route(start, self.dest, profile=self.profile)  # type: ignore[arg-type]
         lat, lon = float(route["from"]["lat"]), float(route["from"]["lon"])
+        # leaving by a door whose way begins on its wall: the robot stands in front of it
+        # (sgd.drive.doorway.door_start), and that is where it is
+        pose = door_start(route, self._landmarks, self.robot.geometry, rule=self.config.door)
+        if pose is not None:
+            lat, lon = pose[0], pose[1]
         self._set_frame(lat, lon, prior=True)
         self._start_latlon = (lat, lon)
         self._take_route(route, reason="start")
@@ -1114,6 +1127,20 @@ class Drive:
         x, y = self.frame.to_xy(lats, lons)
         path = np.column_stack([np.atleast_1d(x), np.atleast_1d(y)])
         self.door = None
+        exit_door = (route.get("from") or {}).get("door")
+        if exit_door:
+            # a route that leaves by a door begins where a robot at the door stands: not on its
+            # wall, where a way drawn up to it begins (sgd.drive.doorway.leave_door)
+            exy = self.frame.to_xy([float(exit_door["lat"])], [float(exit_door["lon"])])
+            exit_xy = (float(np.atleast_1d(exy[0])[0]), float(np.atleast_1d(exy[1])[0]))
+            rule = self.config.door
+            path = leave_door(
+                path,
+                door_walls(self._landmarks, self.frame, exit_xy, reach=rule.aim_lead),
+                self.robot.geometry,
+                clearance=rule.start_clearance,
+                search=rule.aim_lead,
+            )
         door = (route.get("to") or {}).get("door")
         if door:
             # the door's wall from the map's buildings: the goal moved back from it where the way

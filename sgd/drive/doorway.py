@@ -25,8 +25,9 @@ outline sides within :data:`WALL_REACH_M` of the door point (two at a door on a 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,8 +41,10 @@ __all__ = [
     "WALL_REACH_M",
     "DoorRule",
     "aim_at_door",
+    "door_start",
     "door_walls",
     "footprint_distance",
+    "leave_door",
     "segment_distances",
     "trim_to_door",
 ]
@@ -73,6 +76,11 @@ class DoorRule:
         A path that meets the door's wall head-on (its last ``aim_lead`` m within
         ``aim_max_deg`` of the wall's normal) has its last ``aim_lead`` m laid straight at the
         door (:func:`aim_at_door`).
+    start_clearance
+        m the footprint keeps from the walls at the door where a route that leaves by a door
+        begins (:func:`door_start`): where a robot at that door stands, facing along the path.
+        More than ``goal_clearance``: no lidar places the robot there, and the first metres are
+        driven on the estimate alone.
     """
 
     approach: float = 4.0
@@ -84,6 +92,7 @@ class DoorRule:
     goal_clearance: float = 0.10
     aim_lead: float = 5.0
     aim_max_deg: float = 45.0
+    start_clearance: float = 0.30
 
     def __post_init__(self) -> None:
         for name in (
@@ -96,6 +105,7 @@ class DoorRule:
             "goal_clearance",
             "aim_lead",
             "aim_max_deg",
+            "start_clearance",
         ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -173,6 +183,39 @@ def trim_to_door(
     footprint facing along the path keeps ``clearance`` m from the ``walls``; unchanged when its
     end already does (or no point within ``search`` m does: the lidar then holds the robot at
     the safety distance, as for any wall)."""
+    return _cut_to_clear(path, walls, geometry, clearance=clearance, search=search, facing=0.0)
+
+
+def leave_door(
+    path: NDArray[np.float64], walls: NDArray[np.float64], geometry: Geometry, *, clearance: float, search: float = 6.0
+) -> NDArray[np.float64]:
+    """The path (n × 2) beginning at the first point, within ``search`` m of its start, where the
+    footprint facing along the path keeps ``clearance`` m from the ``walls``; unchanged when its
+    start already does, or when no point within ``search`` m does (a robot placed there would
+    stand on the wall whatever the cut: the start is left as the map has it).
+
+    The mirror of :func:`trim_to_door` for a route that leaves by a door: a way drawn up to the
+    door's wall (the footway's end on the outline at Berliner Tor 21's inner-corner door) begins
+    on the wall, where no robot can stand.
+    """
+    back = path[::-1]
+    cut = _cut_to_clear(back, walls, geometry, clearance=clearance, search=search, facing=math.pi)
+    return path if cut is back else np.ascontiguousarray(cut[::-1])
+
+
+def _cut_to_clear(
+    path: NDArray[np.float64],
+    walls: NDArray[np.float64],
+    geometry: Geometry,
+    *,
+    clearance: float,
+    search: float,
+    facing: float,
+) -> NDArray[np.float64]:
+    """The path cut at the last point, within ``search`` m of its end, where the footprint keeps
+    ``clearance`` m from the ``walls``, the footprint turned ``facing`` rad from the direction
+    of the path (0: driven along it; π: the path given reversed); the path itself when its end
+    already keeps it or no point does."""
     if len(walls) == 0 or len(path) < 2:
         return path
     legs = np.hypot(*np.diff(path, axis=0).T)
@@ -185,7 +228,7 @@ def trim_to_door(
             k -= 1
         f = (s - cum[k]) / legs[k] if legs[k] > 1e-9 else 0.0
         p = path[k] + f * (path[k + 1] - path[k])
-        yaw = math.atan2(path[k + 1, 1] - path[k, 1], path[k + 1, 0] - path[k, 0])
+        yaw = math.atan2(path[k + 1, 1] - path[k, 1], path[k + 1, 0] - path[k, 0]) + facing
         if _footprint_to_walls(float(p[0]), float(p[1]), yaw, geometry, walls) >= clearance:
             if s >= total - 1e-9:
                 return path
@@ -289,3 +332,36 @@ def aim_at_door(
                 return path
     k = int(np.searchsorted(cum, total - lead, side="right"))
     return np.vstack([path[:k], start[None, :], goal[None, :]])
+
+
+def door_start(
+    route: Mapping[str, Any], features: Sequence[MapFeature], geometry: Geometry, *, rule: DoorRule | None = None
+) -> tuple[float, float, float] | None:
+    """(lat, lon, heading in degrees clockwise from north) where a robot leaving by the door of
+    the route's start stands: the first point of the route's path where its footprint, facing
+    along the path, keeps ``rule.start_clearance`` m from the walls near the door (the walls
+    within ``rule.aim_lead`` m of it, :func:`leave_door`).
+
+    None when the route does not leave by a door (``from.door`` null: a position, a node), no
+    mapped wall is near it, or its first point already keeps the clearance — the route's first
+    waypoint is then where the robot stands.
+    """
+    rule = rule or DoorRule()
+    door = (route.get("from") or {}).get("door")
+    wps = route.get("waypoints") or []
+    if not door or len(wps) < 2:
+        return None
+    frame = LocalFrame(float(wps[0]["lat"]), float(wps[0]["lon"]))
+    x, y = frame.to_xy([float(w["lat"]) for w in wps], [float(w["lon"]) for w in wps])
+    path = np.column_stack([np.atleast_1d(x), np.atleast_1d(y)])
+    dxy = frame.to_xy([float(door["lat"])], [float(door["lon"])])
+    door_xy = (float(np.atleast_1d(dxy[0])[0]), float(np.atleast_1d(dxy[1])[0]))
+    walls = door_walls(features, frame, door_xy, reach=rule.aim_lead)
+    cut = leave_door(path, walls, geometry, clearance=rule.start_clearance, search=rule.aim_lead)
+    if cut is path:
+        return None
+    lat, lon = frame.to_latlon(float(cut[0, 0]), float(cut[0, 1]))
+    ahead = cut[1:][np.hypot(*(cut[1:] - cut[0]).T) > 1e-6]
+    hx, hy = (ahead[0] - cut[0]) if len(ahead) else (path[-1] - path[0])
+    heading = (90.0 - math.degrees(math.atan2(float(hy), float(hx)))) % 360.0
+    return float(lat), float(lon), float(heading)

@@ -39,11 +39,13 @@ from sgd.devices.nmea import NmeaCodec
 from sgd.drive.announce import Announcer
 from sgd.drive.clock import ManualClock
 from sgd.drive.core import Drive, DriveConfig
+from sgd.drive.doorway import DoorRule, door_start
 from sgd.drive.hazards import LowBarrier
 from sgd.drive.routesource import RouteSource
+from sgd.drive.scanmatch import MapFeature
 from sgd.errors import ParameterError
 from sgd.geo import LocalFrame, sample_segments
-from sgd.robot.params import Robot
+from sgd.robot.params import Geometry, Robot
 from sgd.routing.places import parse_place
 from sgd.sim.devicemode import encode_reading
 from sgd.sim.faults import FaultInjector
@@ -347,19 +349,35 @@ def _scripted_distance(sim: Simulator, px: float, py: float) -> float:
     return best
 
 
-def place_scenario(scenario: Scenario, route: dict[str, Any], start: str | None) -> Scenario:
+def place_scenario(
+    scenario: Scenario,
+    route: dict[str, Any],
+    start: str | None,
+    *,
+    features: Sequence[MapFeature] = (),
+    geometry: Geometry | None = None,
+    rule: DoorRule | None = None,
+) -> Scenario:
     """The scenario with the robot standing where the drive starts, facing along the route.
 
-    ``start`` ``lat,lon`` puts it there, anything else on the route's first waypoint. A scenario
-    with its own ``start`` keeps it. The autopilot is turned off (the drive drives).
+    ``start`` ``lat,lon`` puts it there, anything else on the route's first waypoint — or, for
+    a route that leaves by a door whose way begins on the door's wall (``features``: the map's
+    buildings, ``geometry``: the robot's footprint, ``rule``: the drive's door rule), in front of
+    the door where a robot at it stands (:func:`sgd.drive.doorway.door_start`). A scenario with its own ``start`` keeps it.
+    The autopilot is turned off (the drive drives).
     """
 
     if scenario.start is not None:
         return dataclasses.replace(scenario, autopilot=None)
     place = parse_place(start) if start is not None else None
     wps = route["waypoints"]
+    pose = door_start(route, features, geometry, rule=rule) if geometry is not None else None
     if place is not None and place.kind == "latlon":
         lat, lon = float(place.lat or 0.0), float(place.lon or 0.0)
+    elif pose is not None:
+        lat, lon = pose[0], pose[1]
+        if scenario.heading is None:
+            return dataclasses.replace(scenario, start=Position(lat=lat, lon=lon), heading=pose[2], autopilot=None)
     else:
         lat, lon = float(wps[0]["lat"]), float(wps[0]["lon"])
     frame = LocalFrame(lat, lon)
@@ -434,7 +452,11 @@ def run_headless(
     wall0 = time.perf_counter()
     if place_robot:
         first = routes.route(start if start is not None else _start_of(scenario, world), dest, profile=profile)
-        scenario = place_scenario(scenario, first, start)  # with no start the drive finds it from GPS
+        features = landmarks if landmarks is not None else (getattr(routes, "landmarks", ()) or ())
+        # with no start the drive finds it from GPS
+        scenario = place_scenario(
+            scenario, first, start, features=features, geometry=robot.geometry, rule=(config or DriveConfig()).door
+        )
     else:
         scenario = dataclasses.replace(scenario, autopilot=None)
     sim = Simulator(scenario, world=world, autopilot=False)

@@ -244,7 +244,14 @@ def run_simulated(
     if start is None and scenario.start is None:
         raise ParameterError("--sim: give --from (where the simulated robot stands) or a scenario with a start")
     first = routes.route(start if start is not None else _start_of(scenario, None), dest, profile=profile)
-    placed = place_scenario(scenario, first, start)
+    placed = place_scenario(
+        scenario,
+        first,
+        start,
+        features=getattr(routes, "landmarks", ()) or (),
+        geometry=robot.geometry,
+        rule=(config or DriveConfig()).door,
+    )
     limit = max_time if max_time is not None else 2.0 * float(first.get("duration_s") or 300.0) + 60.0
     with DeviceSimulator(placed, autopilot=False, speed=1.0) as sim:
         if on_ready is not None:

@@ -5,7 +5,8 @@ JSON schema ``sgd.route/1`` (what :meth:`Route.to_json` returns)::
 
     {"schema": "sgd.route/1",
      "profile": "default",
-     "from": {"query": "53.5537574,10.0240248", "label": …, "node": 123, "lat": …, "lon": …, "snap_m": 0.4},
+     "from": {"query": "53.5537574,10.0240248", "label": …, "node": 123, "lat": …, "lon": …, "snap_m": 0.4,
+              "door": {"lat": …, "lon": …, "distance_m": 0.7} or null},   # the door a start address leaves by
      "to":   {"query": "Berliner Tor 21", "label": "Berliner Tor 21", "kind": "address|station|bank|…|position|node",
               "node": 313339524, "lat": …, "lon": …,      # where the route ends (on the split edge)
               "door": {"lat": …, "lon": …, "side": "left|right|ahead|behind", "distance_m": 1.2} or null},
@@ -166,6 +167,19 @@ class Route:
             "side": side,
             "distance_m": round(distance, 1),
         }
+
+    def start_door(self) -> dict[str, Any] | None:
+        """The door the route leaves by (a start address): its position and how far it is from
+        the route's first point; None when the start is not a door. The drive places a robot
+        leaving it where its footprint keeps clear of the door's wall
+        (:func:`sgd.drive.doorway.door_start`)."""
+        foot = self.start_foot
+        if foot is None or foot.door is None:
+            return None
+        sx, sy = self.start_point()
+        lat, lon = _to_latlon(self.graph, foot.door[0], foot.door[1])
+        distance = math.hypot(foot.door[0] - sx, foot.door[1] - sy)
+        return {"lat": round(lat, 7), "lon": round(lon, 7), "distance_m": round(distance, 1)}
 
     @property
     def duration_s(self) -> float:
@@ -363,10 +377,12 @@ class Route:
                 last["length_m"] = round(last["length_m"] * self.tail_keep, 3)
         to = self._place(self.dest, self.path[-1], end)
         to["door"] = self.door()
+        source = self._place(self.start, self.path[0], start)
+        source["door"] = self.start_door()
         return {
             "schema": "sgd.route/1",
             "profile": self.profile.name,
-            "from": self._place(self.start, self.path[0], start),
+            "from": source,
             "to": to,
             "length_m": round(self.length_m, 2),
             "duration_s": round(self.duration_s, 1),

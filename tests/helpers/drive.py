@@ -150,10 +150,17 @@ def park_world() -> Any:
 
 
 def route_start(a: str, b: str) -> str:
-    """``lat,lon`` of the first waypoint of the route a → b (the robot stands there: on the map)."""
+    """``lat,lon`` where the robot stands for the route a → b: its first waypoint (on the map), or,
+    for a route leaving by a door whose way begins on the door's wall, in front of the door
+    (:func:`sgd.drive.doorway.door_start`, as the simulator places it for ``--from ADDRESS``)."""
+    from sgd.drive.doorway import door_start
+    from sgd.robot.params import default_robot
+
     route = park_routes().route(VALIDATION_POINTS[a], VALIDATION_POINTS[b], profile=None)
+    pose = door_start(route, park_landmarks(), default_robot().geometry)
     w = route["waypoints"][0]
-    return f"{w['lat']:.8f},{w['lon']:.8f}"
+    lat, lon = (pose[0], pose[1]) if pose is not None else (w["lat"], w["lon"])
+    return f"{lat:.8f},{lon:.8f}"
 
 
 #: The thesis's main route as the README drives it: from the U-Bahn exit's position itself
