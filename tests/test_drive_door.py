@@ -215,6 +215,15 @@ def test_a_drive_from_the_door_on_the_outline_starts_in_front_of_it_without_cont
     dest = VALIDATION_POINTS["U Lohmühlenstraße entrance"]
     route = kit.park_routes().route("Berliner Tor 21", dest, profile=None)
     assert route["from"]["door"] is not None and route["from"]["door"]["distance_m"] <= 1.0
+    g = default_robot().geometry
+    # a start that is no door, and the facade door whose way keeps 1.8 m from the wall: as they were
+    from sgd.drive.doorway import door_start
+
+    assert door_start(kit.park_routes().route(dest, "Berliner Tor 21", profile=None), _landmarks(), g) is None
+    facade = kit.park_routes().route("Berliner Tor 21", VALIDATION_POINTS["U Berliner Tor exit"], profile=None)
+    assert facade["from"]["door"] is not None and door_start(facade, _landmarks(), g) is None
+    lat, lon, _heading = door_start(route, _landmarks(), g) or (0.0, 0.0, 0.0)
+    assert 0.2 <= _metres(lat, lon, route["waypoints"][0]) <= 1.0  # along the footway, off the wall
     res = run_headless(
         Scenario(seed=1, gnss=GnssConfig(model="rtk")),
         dest,
@@ -234,3 +243,10 @@ def test_a_drive_from_the_door_on_the_outline_starts_in_front_of_it_without_cont
     # and it went: along the route, away from the door
     x, y = res.trace.array("true_x"), res.trace.array("true_y")
     assert float(np.hypot(x[-1] - x[0], y[-1] - y[0])) > 5.0
+
+
+def _metres(lat: float, lon: float, waypoint: dict) -> float:
+    from sgd.geo import LocalFrame
+
+    x, y = LocalFrame(lat, lon).to_xy([waypoint["lat"]], [waypoint["lon"]])
+    return float((float(x[0]) ** 2 + float(y[0]) ** 2) ** 0.5)
