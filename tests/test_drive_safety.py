@@ -141,24 +141,6 @@ def test_the_corridor_bends_with_the_circle_steered() -> None:
     assert turning is not None and turning.speed_cap < 0.9
 
 
-def test_a_command_that_bends_towards_a_post_beside_the_body_stops_at_once() -> None:
-    # a post beside the front (0.12 m left of the body's side): clear of the straight corridor;
-    # the follower then steers a tight left curve (3.5 1/m at a creep, as past a bollard in the
-    # park), whose corridor holds it. The scans were judged straight: the bent command stops on
-    # the latest scan, not two scans later (by then the curve had carried the body into the post)
-    post = scan_of(discs=[(1.0, 0.55, 0.05)])
-    layer = _layer()
-    straight = _judge(layer, [post, post], v_ref=0.9)
-    assert straight is not None and not straight.stop
-    layer.verdict(2 / 15.0, curvature=0.0, v_ref=0.9, v=0.17)
-    bent = layer.verdict(2 / 15.0, curvature=3.5, v_ref=0.9, v=0.17)
-    assert bent.stop and "obstacle at" in bent.reason
-    # and the straight command on the same scan goes on
-    fresh = _layer()
-    _judge(fresh, [post, post], v_ref=0.9)
-    assert not fresh.verdict(2 / 15.0, curvature=0.0, v_ref=0.9, v=0.17).stop
-
-
 def test_turning_on_the_spot_needs_a_free_turning_circle() -> None:
     layer = _layer()
     side = scan_of(segments=[(0.5, 0.9, 1.5, 0.9)])  # a wall 0.9 m to the left, beside the front

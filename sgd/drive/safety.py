@@ -43,9 +43,7 @@ object when it spans at least max(1, ⌊w / (r·Δφ)⌋) beams —
 never more than a 50 mm object must produce at its range, so none is missed, while a lone
 spurious return closer than 4.3 m (where a real 50 mm object gives two or more) is ignored.
 An object must also be seen in two consecutive scans (the distance used is the larger of the
-last two), which costs 67 ms at 15 Hz — except for a command that bends off the circle the scans
-were judged in: the latest scan is judged in the new circle's corridor at once, and what lies
-within the stop distance there stops the robot (docs/fail-safe.md).
+last two), which costs 67 ms at 15 Hz.
 
 **The corridor.** The lidar's points are expressed along the circle the robot is steering
 (the follower's curvature): distance along it and distance from its centre; a point is in
@@ -346,8 +344,6 @@ class LidarLayer:
         self._stopped_since: float | None = None
         self._clear_since: float | None = None
         self._curvature = 0.0
-        #: the curvature the latest scan was judged in (``_current``)
-        self._judged = 0.0
         self._sweep = False
         self._path: NDArray[np.float64] | None = None
         self._current_path: ObstacleAhead | None = None
@@ -416,7 +412,6 @@ class LidarLayer:
         # Each scan is judged once: in the corridor of the latest command's circle (to stop),
         # and along the path ahead (to slow down early).
         self._previous, self._current = self._current, self._nearest(self._curvature)
-        self._judged = self._curvature
         self._previous_path, self._current_path = self._current_path, self._on_path()
         self._sweep = self._sweep_clear()
 
@@ -731,19 +726,6 @@ class LidarLayer:
         # the memory's sweep of a turn only for a turn (the flag does not matter to a forward command)
         rotate = self.rotation_free(yaw_rate) if rotating else self._sweep
         seen = _twice(self._current, self._previous)
-        if not rotating and curvature != self._judged:
-            # The command bends off the circle the scans were judged in: what the latest scan
-            # has within the stop distance in the new circle's corridor stops the robot now —
-            # not two scans later, by which time a tight curve beside a post has carried the body
-            # into it (a turn at the follower's 3.5 1/m past a bollard 5 cm beside the body).
-            # One scan, the beam rule applied: stopping on it is the safe side.
-            bent = self._nearest(curvature)
-            if (
-                bent is not None
-                and bent.distance <= self.stop_distance
-                and (seen is None or bent.distance < seen.distance)
-            ):
-                seen = bent
         ahead = _twice(self._current_path, self._previous_path)
         self.obstacle = seen if seen is not None else ahead
         d = seen.distance if seen is not None else _INF
