@@ -242,3 +242,146 @@ def test_a_fault_in_the_drive_resets_the_memory(device: str, kind: str, words: s
     assert memory is not None and any(seen)  # it took scans before the fault
     assert words in memory.reset_reason, memory.reset_reason
     assert memory.unsure and memory.rotation_blocked(0.0, margin=0.1)
+
+
+# -- bad input fed to the memory directly: it clears or refuses, never judges on stale echoes --
+
+# the TiM571's beams as the lidar layer computes them (lidar frame, 0 = straight ahead)
+_BEARING = math.radians(-135.0) + np.arange(811) * math.radians(0.3333)
+_COS, _SIN = np.cos(_BEARING), np.sin(_BEARING)
+
+
+def _beside_the_bollard() -> tuple[Run, EchoMemory]:
+    """The robot stands beside the bollard it has passed; the memory blocks the right turn."""
+    run = Run()
+    _pass_the_bollard(run)
+    memory = run.layer.memory
+    assert memory is not None and memory.rotation_blocked(-1.0, margin=0.1) and not memory.unsure
+    return run, memory
+
+
+def _refuses_to_judge(memory: EchoMemory, why: str) -> None:
+    """Nothing remembered is judged any more, and turning on the spot is refused (unknown sides)."""
+    assert len(memory) == 0 and len(memory.judged()[0]) == 0
+    assert memory.unsure and memory.rotation_blocked(0.0, margin=0.1)
+    assert why in memory.reset_reason, memory.reset_reason
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize("where", ["x", "yaw", "t"])
+def test_a_non_finite_pose_resets_the_memory(bad: float, where: str) -> None:
+    run, memory = _beside_the_bollard()
+    x, y, yaw = run.pose
+    pose = {"x": (bad, y, yaw), "yaw": (x, y, bad), "t": (x, y, yaw)}[where]
+    memory.observe_pose(bad if where == "t" else run.t + 1 / RATE, *pose)
+    _refuses_to_judge(memory, "not a number")
+    # a scan while the pose is unknown is not placed anywhere (no frame to carry it in)
+    memory.remember(run.t + 2 / RATE, np.ones(811), _COS, _SIN)
+    assert len(memory) == 0
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -1.0])
+def test_a_scan_with_non_finite_or_negative_ranges_clears_nothing_it_refuses(bad: float) -> None:
+    """A NaN or inf range is no "no echo": before, such a beam counted as "nothing within range"
+    and carved away what was remembered on it — the memory forgot without knowing it had."""
+    run, memory = _beside_the_bollard()
+    ranges = np.full(811, bad)
+    t = run.t + 1 / RATE
+    memory.observe_pose(t, *run.pose)
+    memory.remember(t, ranges, _COS, _SIN)
+    _refuses_to_judge(memory, "range")
+    # one bad beam among good ones is enough: the scan is not a measurement
+    run2, memory2 = _beside_the_bollard()
+    one = np.zeros(811)
+    one[405] = bad
+    memory2.observe_pose(run2.t + 1 / RATE, *run2.pose)
+    memory2.remember(run2.t + 1 / RATE, one, _COS, _SIN)
+    _refuses_to_judge(memory2, "range")
+
+
+def test_a_beam_nearer_than_the_minimum_range_does_not_clear_what_is_behind_it() -> None:
+    """Something on the window (dirt, a hand) sees nothing beyond it: it covers no place. Before,
+    a range below the minimum counted as "no echo within range" and carved the post away."""
+    run = Run()
+    post = (1.70, 0.0, 0.05)  # ahead, in the view
+    for _ in range(3):
+        run.step((0.0, 0.0, 0.0), [post])
+    memory = run.layer.memory
+    assert memory is not None
+    ox, oy, _t = memory.echoes()
+    n = int(np.sum(np.hypot(ox - 1.70, oy) <= 0.08))
+    assert n >= 3
+    t = run.t + 1 / RATE
+    memory.observe_pose(t, *run.pose)
+    memory.remember(t, np.full(811, 0.02), _COS, _SIN)
+    ox, oy, _t = memory.echoes()
+    assert int(np.sum(np.hypot(ox - 1.70, oy) <= 0.08)) == n
+    bx, by, _ = memory.judged()
+    assert np.any(np.hypot(bx - 1.65, by) <= 0.05)  # and judged: this scan did not see it
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_a_scan_with_a_non_finite_time_is_refused(bad: float) -> None:
+    _run, memory = _beside_the_bollard()
+    memory.remember(bad, np.ones(811), _COS, _SIN)
+    _refuses_to_judge(memory, "time")
+    assert np.all(np.isfinite(memory.echoes()[0]))
+
+
+def test_a_scan_stamped_in_the_future_is_refused_and_the_memory_recovers() -> None:
+    """A telegram stamped 100 s ahead: before, its echoes were kept as "seen at t + 100" — never
+    judged, never expiring for 100 s — and every remembered echo was dropped as old."""
+    run, memory = _beside_the_bollard()
+    memory.remember(run.t + 100.0, np.ones(811), _COS, _SIN)
+    _refuses_to_judge(memory, "ahead")
+    assert not np.any(memory.echoes()[2] > run.t + 1.0)
+    # the next scans on the right time are taken again: passing the bollard once more is remembered
+    run.pose = (0.0, 0.0, 0.0)
+    for x in np.arange(0.0, 1.45 + 1e-9, 0.05):
+        run.step((float(x), 0.0, 0.0), [BOLLARD])
+    assert len(memory.judged()[0]) > 0
+    assert not run.verdict(rotating=True, yaw_rate=-0.5).rotate
+
+
+def test_a_scan_older_than_the_last_one_is_refused() -> None:
+    run, memory = _beside_the_bollard()
+    memory.remember(run.t - 0.2, np.ones(811), _COS, _SIN)  # within 0.5 s of the pose, but out of order
+    _refuses_to_judge(memory, "before the last one")
+
+
+@pytest.mark.parametrize("step", [-10.0, 10.0])
+def test_a_clock_step_resets_the_memory_and_it_learns_again_on_the_new_time(step: float) -> None:
+    """The clock (poses and scans) jumps ±10 s: back, the ages went negative (old echoes would
+    have stayed 18 s); forward, the 10-s-old echoes were judged until the next scan. Either way
+    the memory is reset at the first pose on the new time and refills from the scans."""
+    run, memory = _beside_the_bollard()
+    run.t += step
+    run.step(run.pose, [BOLLARD])
+    _refuses_to_judge(memory, "back in time" if step < 0 else "no odom pose")
+    assert not run.verdict(rotating=True, yaw_rate=-0.5).rotate
+    # drive on and back past it on the new time: remembered and judged again
+    run.pose = (0.0, 0.0, 0.0)
+    run.step(run.pose)  # a pose far away (a jump: another reset), then the drive past it
+    for x in np.arange(0.0, 1.45 + 1e-9, 0.05):
+        run.step((float(x), 0.0, 0.0), [BOLLARD])
+    bx, by, _ = memory.judged()
+    assert np.any(np.hypot(bx - 0.15, by + 0.50) <= 0.06)
+    assert np.all(memory.echoes()[2] <= run.t)
+
+
+def test_poses_without_scans_for_a_second_reset_the_memory() -> None:
+    """The lidar falls silent while the poses go on (the layer's own staleness stops the robot;
+    the memory on its own must not keep judging echoes it can no longer carve or refresh)."""
+    run, memory = _beside_the_bollard()
+    for k in range(1, 18):
+        memory.observe_pose(run.t + k / 20.0, *run.pose)
+    assert len(memory) > 0 and not memory.unsure  # 0.85 s: a scan may still come
+    for k in range(18, 25):
+        memory.observe_pose(run.t + k / 20.0, *run.pose)
+    _refuses_to_judge(memory, "no scan")
+
+
+def test_a_gap_in_the_poses_resets_the_memory() -> None:
+    run, memory = _beside_the_bollard()
+    memory.observe_pose(run.t + 2.0, *run.pose)
+    _refuses_to_judge(memory, "pose")

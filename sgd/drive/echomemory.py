@@ -36,7 +36,16 @@ How it fails toward stopping:
   memory cannot say what stands beside the body, so turning on the spot (the rear corners swing
   out into the blind wedge) is refused until the robot has driven ``refill`` metres forward —
   every place beside the body then passed through the scan first. Driving on is allowed: the
-  corridor of the current scan still judges it.
+  corridor of the current scan still judges it;
+- **bad input** is refused and resets the memory the same way: a pose or a scan time that is not
+  a finite number, a pose going back in time or not updated for ``max_gap`` seconds (a clock
+  step either way, a stalled drive), poses going on without a scan for ``max_gap`` (a silent
+  lidar: nothing can be carved or refreshed), a scan stamped more than ``scan_offset`` from the
+  last pose (a telegram stamped in the future) or before the scan taken last, and a scan with a
+  range that is not a finite number ≥ 0 (the scan is not a measurement; a NaN beam would have
+  counted as "nothing within range" and carved away what was remembered on it). A range
+  below the minimum (something on the window) is no "no echo" either: it covers no place
+  beyond it.
 
 The memory is not a map: it never outlives ``max_age``, and it says nothing about what was beside
 the robot before its first scan (at the start the user places the robot; see docs/fail-safe.md).
@@ -95,6 +104,13 @@ class EchoMemoryConfig:
     step
         m between the footprint's poses along a swept motion (at the footprint's farthest corner
         for a turn on the spot).
+    max_gap
+        s: poses further apart than this, or poses without a scan for this long, reset the
+        memory (a clock step, a stalled drive, a silent lidar).
+    scan_offset
+        s a scan may be stamped from the last odom pose (either way); farther, it is refused and
+        the memory reset (a telegram stamped in the future; a scan placed by a pose that is not
+        its own).
     """
 
     max_age: float = 8.0
@@ -112,6 +128,8 @@ class EchoMemoryConfig:
     jump_speed: float = 3.0
     jump_yaw_rate: float = 4.0
     step: float = 0.03
+    max_gap: float = 1.0
+    scan_offset: float = 0.5
 
     def __post_init__(self) -> None:
         for name in (
@@ -123,6 +141,8 @@ class EchoMemoryConfig:
             "jump_speed",
             "jump_yaw_rate",
             "step",
+            "max_gap",
+            "scan_offset",
         ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -228,7 +248,11 @@ class EchoMemory:
             da = math.remainder(yaw - pyaw, math.tau)
             cfg = self.config
             if dt < 0:
-                self.reset("the odom pose went back in time")
+                self.reset(f"the odom pose went back in time ({dt:.2f} s)")
+            elif dt > cfg.max_gap:
+                # a clock step forward, or a drive that stalled: the echoes' ages and the motion
+                # between the two poses are unknown
+                self.reset(f"no odom pose for {dt:.1f} s")
             elif ds > cfg.jump_speed * dt + 0.05 or abs(da) > cfg.jump_yaw_rate * dt + 0.05:
                 self.reset(f"the odom pose jumped {ds:.2f} m, {math.degrees(da):.0f}° in {dt:.2f} s")
             else:
@@ -242,6 +266,9 @@ class EchoMemory:
                     self._unsure_from += ds  # backing up does not bring the blind wedge into view
         self._pose, self._pose_t = (x, y, yaw), t
         self._judged = None
+        if math.isfinite(self._scan_t) and t - self._scan_t > self.config.max_gap:
+            # the lidar fell silent: what is remembered can no longer be carved or refreshed
+            self.reset(f"no scan for {t - self._scan_t:.1f} s")
 
     def _pose_at(self, t: float) -> tuple[float, float, float] | None:
         """The odom pose at ``t``, extrapolated from the last one by its speed and turn rate
@@ -258,9 +285,16 @@ class EchoMemory:
         self, t: float, ranges: NDArray[np.float64], cos: NDArray[np.float64], sin: NDArray[np.float64]
     ) -> None:
         """Take a scan at ``t``: ranges (m, 0 = no echo) on beams of bearing cos/sin (lidar frame,
-        0 = straight ahead, in order). Clears the remembered echoes this scan covers, adds its own."""
+        0 = straight ahead, in order). Clears the remembered echoes this scan covers, adds its own.
+
+        A scan that is not a measurement (module docstring: bad input) is refused and resets the
+        memory; nothing of it is kept or carved."""
+        problem = self._scan_problem(t, ranges, cos, sin)
+        if problem is not None:
+            self.reset(problem)
+            return
         pose = self._pose_at(t)
-        if pose is None or len(ranges) == 0 or len(ranges) != len(cos):
+        if pose is None or len(ranges) == 0:
             return
         cfg = self.config
         self.scans += 1
@@ -297,6 +331,25 @@ class EchoMemory:
         self._a = np.concatenate([self._a, np.full(n, self.turned)])
         self._key = np.concatenate([self._key, self._keys(ox, oy)])
         self._merge()
+
+    def _scan_problem(
+        self, t: float, ranges: NDArray[np.float64], cos: NDArray[np.float64], sin: NDArray[np.float64]
+    ) -> str | None:
+        """Why a scan cannot be taken (None: it can)."""
+        if not math.isfinite(t):
+            return f"a scan's time is not a number ({t})"
+        if len(ranges) != len(cos) or len(cos) != len(sin):
+            return f"a scan of {len(ranges)} ranges on {len(cos)} beams"
+        if not (np.all(np.isfinite(ranges)) and np.all(ranges >= 0.0)):
+            return "a scan with a range that is not a finite number ≥ 0"
+        if not (np.all(np.isfinite(cos)) and np.all(np.isfinite(sin))):
+            return "a scan with a beam direction that is not a number"
+        if self._pose_t is not None and abs(t - self._pose_t) > self.config.scan_offset:
+            side = "ahead of" if t > self._pose_t else "behind"
+            return f"a scan stamped {abs(t - self._pose_t):.1f} s {side} the odom pose"
+        if t < self._scan_t:
+            return f"a scan stamped {self._scan_t - t:.2f} s before the last one"
+        return None
 
     def _keys(self, x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.int64]:
         ix = np.floor(x / self._cell).astype(np.int64)
@@ -353,7 +406,8 @@ class EchoMemory:
             j = k[inside].astype(np.int64)
             # the beam and both beside it reach at least as far: an echo there or beyond it, or
             # none (nothing within the lidar's range on that beam: the place is seen empty)
-            far = np.where(ranges > 0.05, ranges, math.inf)
+            # a range below the minimum (something on the window) sees nothing beyond it
+            far = np.where(ranges == 0.0, math.inf, ranges)
             reach = np.minimum(np.minimum(far[j - 1], far[j]), far[j + 1])
             covered[inside] = reach >= r[inside] - self.config.carve_tolerance
         if covered.any():
@@ -386,6 +440,8 @@ class EchoMemory:
         self._select(np.zeros(0, dtype=np.int64))
         self._previous = (np.zeros(0), np.zeros(0))
         self._judged = None
+        # the scans after a reset start a new timeline (a clock stepped back is taken again)
+        self._scan_t = -math.inf
         if had:
             # before the first scan there was nothing to forget: the start is no reset
             self._unsure_from = self.odometer
