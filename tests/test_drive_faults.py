@@ -77,6 +77,19 @@ def test_gps_nan_a_jump_and_a_frozen_receiver_are_faults() -> None:
     c.check(_fix(53.55, 10.02, 0.0), 0.0)
     assert c.check(_fix(53.55, 10.02, 0.0), 0.1) == {"gps": True}  # the same cycle's sentences
     assert c.check(_fix(53.55, 10.02, 0.0), 0.9) == {"gps": False}  # the same fix for 0.9 s
+    # once the receiver's period is known (its fix times 0.2 s apart: 5 Hz), a fix repeated for
+    # more than 1.5 periods is frozen: noticed at its second repeat (0.4 s), no longer at 0.8 s
+    c = InputChecker()
+    c.check(_fix(53.55, 10.02, 0.0), 0.0)
+    c.check(_fix(53.55, 10.02, 0.2), 0.2)
+    assert c.check(_fix(53.55, 10.02, 0.2), 0.4) == {"gps": True}
+    assert c.check(_fix(53.55, 10.02, 0.2), 0.6) == {"gps": False}
+    # at 1 Hz over 9600 baud one epoch's sentences take 0.6 s: not a frozen receiver
+    c = InputChecker()
+    c.check(_fix(53.55, 10.02, 0.0), 0.0)
+    c.check(_fix(53.55, 10.02, 1.0), 1.0)
+    assert c.check(_fix(53.55, 10.02, 1.0), 1.6) == {"gps": True}
+    assert c.check(_fix(53.55, 10.02, 1.0), 2.6) == {"gps": False}
 
 
 def test_a_faulty_part_recovers_only_after_a_second_of_good_data() -> None:
@@ -253,7 +266,7 @@ def _lane_drift(
 @pytest.mark.parametrize(
     ("device", "kind", "model", "words", "level"),
     [
-        ("laser", "freeze", "ublox6", "frozen sensor", 4),  # the same millimetres for 0.5 s
+        ("laser", "freeze", "ublox6", "frozen sensor", 4),  # the same millimetres for 0.2 s
         ("battery", "drift", "ublox6", "can hold at most", 4),  # more charge than the pack model allows
         ("gps", "drift", "rtk", "GPS and the estimate disagree", 5),  # innovations (the receiver claims cm)
         ("imu", "drift", "rtk", "heading that drifts", 5),  # IMU heading against the wheels' yaw
@@ -279,9 +292,9 @@ def test_a_drift_or_a_frozen_reading_ends_in_a_stop(device: str, kind: str, mode
     assert any(said in a.text for a in res.drive.announcer.said), [a.text for a in res.drive.announcer.said]
     assert fig["stopped_after_s"] is not None, fig  # the wheels stood still before the run's end
     assert kit.stopped_at(res) is not None  # and stayed still
-    # measured (seed 3): noticed after 0.5 s (laser), 1.7 s (battery), 1.2 s (gps), 2.7 s (imu),
+    # measured (seed 3): noticed after 0.2 s (laser), 1.7 s (battery), 1.2 s (gps), 2.7 s (imu),
     # 3.5 / 3.9 s (odometry); the level-5 stops come 3 s later
-    assert fig["noticed_after_s"] <= 4.0, fig
+    assert fig["noticed_after_s"] <= (0.3 if kind == "freeze" else 4.0), fig
 
 
 def test_a_lidar_whose_ranges_drift_is_noticed_before_the_car() -> None:

@@ -77,15 +77,25 @@ class PlausibilityConfig:
     volt_range: tuple[float, float] = (20.0, 46.0)  # V: a 10-cell pack is 30–42 V; a wide margin
     gps_jump: float = 50.0  # m a fix may jump from the last one (multipath moves a fix by metres)
     gps_speed: float = 5.0  # m/s more per second between fixes
-    gps_repeat: float = 0.6  # s one fix time may be repeated (a 5 Hz cycle's sentences come within 0.2 s)
+    # one fix time may be repeated for this many of the receiver's own fix periods (the step
+    # between its successive fix times), at least gps_repeat_min s: the sentences of one epoch
+    # come within a period — at 9600 baud a u-blox 6's default set takes 0.6 s, so at 1 Hz a
+    # fixed 0.6 s was at the edge of a false alarm, and at 5 Hz a frozen receiver was noticed
+    # only after 0.8 s; now after 0.4 s (its second repeat)
+    gps_repeat: float = 1.5
+    gps_repeat_min: float = 0.25  # s (the host's scheduling between two sentences of one epoch)
+    gps_repeat_unknown: float = 0.6  # s before the receiver's period is known (its first two fixes)
     min_echoes: int = 1  # beams with an echo below which a scan is blind (an open lawn of the park gives 0)
     blind_drop: int = 20  # echoes in the scan before, from which a sudden drop below min_echoes is blind
     lidar_gap: int = 2  # missing telegrams in a row tolerated (counted, not a fault)
     max_accel: float = 4.0 * 9.81 * 1.1  # m/s² per axis: the BNO055's ±4 g, 10 % margin
     max_rate_deg: float = 2000.0 * 1.1  # °/s per axis
-    # s a valid user-distance reading may repeat bit for bit: 25 readings at 50 Hz; with 5 mm of
-    # noise two readings agree to the millimetre and the peak's 0.01 one time in some hundred
-    laser_repeat: float = 0.5
+    # s a valid user-distance reading may repeat bit for bit: 10 readings at 50 Hz. Millimetres,
+    # peak signal and ambient together agree between two readings about one time in a hundred
+    # (5 mm of noise: the millimetres alone one time in 18); even at one in ten, 9 agreeing pairs
+    # in a row come once in 10⁹ readings (some 6000 hours at 50 Hz). It was 0.5 s: the frozen
+    # sensor was noticed 0.3 s later than it can be.
+    laser_repeat: float = 0.2
     motor_missing: float = 0.35  # s without a motor report (3 at 10 Hz, as odom_timeout)
 
     def __post_init__(self) -> None:
@@ -95,6 +105,8 @@ class PlausibilityConfig:
             "gps_jump",
             "gps_speed",
             "gps_repeat",
+            "gps_repeat_min",
+            "gps_repeat_unknown",
             "max_accel",
             "max_rate_deg",
             "laser_repeat",
@@ -229,9 +241,11 @@ class InputChecker:
             if last_time is not None and stamp < last_time[0]:
                 return f"the fix time went back by {last_time[0] - stamp:.1f} s"
             if last_time is not None and stamp == last_time[0]:
-                if now - last_time[1] > self.config.gps_repeat:
+                if now - last_time[1] > self._gps_repeat():
                     return f"the same fix repeated for {now - last_time[1]:.1f} s: a frozen receiver"
             else:
+                if last_time is not None:
+                    self._last["gps_period"] = stamp - last_time[0]
                 self._last["gps_time"] = (stamp, now)
         last = self._last.get("gps_fix")
         if last is not None:
@@ -242,6 +256,14 @@ class InputChecker:
                 return f"the fix jumped {jump:.0f} m in {dt:.1f} s"
         self._last["gps_fix"] = (float(m.lat or 0), float(m.lon or 0), stamp)
         return None
+
+    def _gps_repeat(self) -> float:
+        """s one fix time may be repeated: ``gps_repeat`` of the receiver's fix periods (see the config)."""
+        cfg = self.config
+        period = self._last.get("gps_period")
+        if period is None:
+            return cfg.gps_repeat_unknown
+        return max(cfg.gps_repeat * min(float(period), 2.0), cfg.gps_repeat_min)
 
     def _imu(self, m: ImuSample) -> str | None:
         cfg = self.config
@@ -283,7 +305,7 @@ class InputChecker:
         if m.status is not None and m.status >= 4:
             return f"range status {m.status}: a device error"
         if m.status in (0, None):
-            # a valid range carries noise: the same millimetres and peak for half a second is a
+            # a valid range carries noise: the same millimetres and peak for a fifth of a second is a
             # sensor (or a Feather) that hung and repeats its last line
             key = (m.range_mm, m.peak, m.amb)
             last = self._last.get("laser_same")
