@@ -651,3 +651,94 @@ def park_fault_run(job: tuple[str, str, int]) -> dict[str, Any]:
         "noticed": figures.get("noticed_after_s"),
         "integrity": [f"{m}: {r}" for _t, m, r in res.drive.integrity.events if m != "ok"],
     }
+
+
+# -- hand-drawn areas (curves, junctions, walls at angles) --------------------------------------
+
+
+def drawn_osm(path: Path, ways: dict[int, tuple[list[tuple[float, float]], dict[str, str]]]) -> Path:
+    """An area of hand-drawn ``ways`` (way id → (points in m around the kit's origin, tags)),
+    augmented (``sgd augment``). Points at the same place are one node: ways that share a point
+    meet there (a junction)."""
+    from sgd.map.augment import augment_osm
+    from sgd.osm.io import read_osm, write_osm
+
+    lines = ["<?xml version='1.0' encoding='UTF-8'?>", "<osm version='0.6' generator='hand'>"]
+    ids: dict[tuple[float, float], int] = {}
+    refs: dict[int, list[int]] = {}
+    for wid, (points, _tags) in ways.items():
+        refs[wid] = []
+        for x, y in points:
+            key = (round(x, 3), round(y, 3))
+            if key not in ids:
+                ids[key] = 100 + len(ids)
+                lat, lon = ll(x, y)
+                lines.append(f"  <node id='{ids[key]}' version='1' lat='{lat:.8f}' lon='{lon:.8f}'/>")
+            refs[wid].append(ids[key])
+    for wid, (_points, tags) in ways.items():
+        nds = "".join(f"<nd ref='{r}'/>" for r in refs[wid])
+        tg = "".join(f"<tag k='{k}' v='{v}'/>" for k, v in tags.items())
+        lines.append(f"  <way id='{wid}' version='1'>{nds}{tg}</way>")
+    lines.append("</osm>")
+    raw = path.with_suffix(".raw.osm")
+    raw.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    write_osm(augment_osm(read_osm(raw)).data, path)
+    return path
+
+
+FOOTWAY = {"highway": "footway", "surface": "asphalt", "width": "3"}
+
+
+def drawn_drive(
+    area: Path,
+    start: tuple[float, float],
+    heading: float,
+    dest: tuple[float, float],
+    *,
+    seed: int = 1,
+    model: str = "rtk",
+    obstacles: tuple[Any, ...] = (),
+    duration: float = 60.0,
+    low_barriers: bool = False,
+    **kwargs: Any,
+) -> Any:
+    """Drive a :func:`drawn_osm` area from ``start`` (m, facing ``heading``, ° clockwise from
+    north) to ``dest`` at the fastest built-in profile's 1.2 m/s, headless, the map's errors off
+    (the drive is judged against its own map)."""
+    from sgd.drive.hazards import load_low_barriers
+    from sgd.drive.headless import run_headless
+    from sgd.drive.routesource import LocalRoutes
+    from sgd.map.load import load_map
+    from sgd.robot.params import default_robot
+    from sgd.routing.router import Router
+    from sgd.sim import Position, Scenario, load_world
+    from sgd.sim.scenario import GnssConfig, MapErrorConfig
+
+    loaded = load_map(str(area))
+    routes = LocalRoutes(Router(loaded.graph, addresses=loaded.addresses), at=PLAN_AT)
+    lat, lon = ll(*start)
+    scenario = Scenario(
+        seed=seed,
+        area=str(area),
+        autopilot=None,
+        start=Position(lat=lat, lon=lon),
+        heading=heading,
+        gnss=GnssConfig(model=model),  # type: ignore[arg-type]
+        obstacles=obstacles,
+        map_errors=MapErrorConfig(enabled=False),
+    )
+    robot = default_robot()
+    barriers = load_low_barriers(area, scan_height=robot.geometry.lidar.z) if low_barriers else ()
+    return run_headless(
+        scenario,
+        "{:.8f},{:.8f}".format(*ll(*dest)),
+        start=f"{lat:.8f},{lon:.8f}",
+        routes=routes,
+        robot=robot,
+        low_barriers=barriers,
+        world=load_world(scenario),
+        duration=duration,
+        place_robot=False,
+        profile="jung_und_fit",
+        **kwargs,
+    )
