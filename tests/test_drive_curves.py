@@ -69,8 +69,9 @@ def test_a_car_across_a_curve_stops_the_robot_before_it(tmp_path: Path) -> None:
 @pytest.mark.xfail(
     strict=True,
     reason="open: a bollard on the inner lane of a 4 m curve (70° into it) is passed on its outer "
-    "side, and the turn that follows brings the body's right side to 6 mm of it (the stop comes "
-    "as the follower steers the curve: 'obstacle at -0.01 m'); see docs/fail-safe.md",
+    "side; the follower then bends its circle to -1.77 1/m between two scans, the lidar layer "
+    "judges the new circle only from the next scan on, and the body's right side comes to 6 mm "
+    "of it; see docs/fail-safe.md",
 )
 def test_a_bollard_on_the_inner_side_of_a_curve_keeps_the_corridors_margin(tmp_path: Path) -> None:
     at = math.radians(70.0)
