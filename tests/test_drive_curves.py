@@ -20,6 +20,9 @@ Each test fails when the rule it is about is taken out (measured by disabling it
 - *the car across the straight-on branch of a junction*: with the corridor forced straight
   the robot, turning left past it, stopped for it, waited 32 s and re-planned twice instead of
   arriving;
+- *the bollard on the curve's inner lane*: with the lidar layer judging each scan only on the
+  circle commanded when it came (the old rule) the follower's circle bent onto the bollard
+  between two scans goes out unjudged for two cycles and the body passes it at 6 mm;
 - *the angled low wall*: without level 3 the robot drives through it at both angles; with the
   sweep's footprint narrowed to its centre line the body's corner touches the 30° wall (at 60°
   it stops 0.30 m short still).
@@ -66,14 +69,11 @@ def test_a_car_across_a_curve_stops_the_robot_before_it(tmp_path: Path) -> None:
     assert res.state == "driving" and "obstacle" in res.drive.detail, res.drive.detail  # still waiting for it
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="open: a bollard on the inner lane of a 4 m curve (70° into it) is passed on its outer "
-    "side; the follower then bends its circle to -1.77 1/m between two scans, the lidar layer "
-    "judges the new circle only from the next scan on, and the body's right side comes to 6 mm "
-    "of it; see docs/fail-safe.md",
-)
 def test_a_bollard_on_the_inner_side_of_a_curve_keeps_the_corridors_margin(tmp_path: Path) -> None:
+    """A 10 cm bollard on the robot's lane 70° into the curve, passed on its outer side: the
+    follower bends its circle onto it between two scans; the first command on that circle is
+    judged on the last two scans and stops the robot with the corridor's least margin kept
+    (measured: 5.7 cm; 6 mm with the scans judged on the circle of their own time)."""
     at = math.radians(70.0)
     lat, lon = ll((R - 1.0) * math.sin(at), -R + (R - 1.0) * math.cos(at))  # on the robot's (inner) lane
     bollard = Obstacle(type="bollard", at=Position(lat=lat, lon=lon), diameter=0.1)

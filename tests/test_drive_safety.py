@@ -141,6 +141,27 @@ def test_the_corridor_bends_with_the_circle_steered() -> None:
     assert turning is not None and turning.speed_cap < 0.9
 
 
+def test_a_circle_bent_between_two_scans_is_judged_on_the_last_two_scans_at_once() -> None:
+    # a post of 10 cm 0.7 m along a left circle of 1 m radius (its near side 0.67 m), 0.9 m left
+    # of the straight corridor
+    post = scan_of(discs=[(1.5, 0.9, 0.05)])
+    layer = _layer()
+    straight = _judge(layer, [post, post])
+    assert straight is not None and not straight.stop
+    # no new scan since: the follower bends its circle onto the post; the command going out now
+    # is judged on its own circle, the post confirmed by the two scans that both saw it
+    bent = layer.verdict(1 / 15 + 0.05, curvature=1.0, v_ref=0.9, v=0.9)
+    assert bent.stop and bent.reason == "obstacle at 0.67 m", bent.reason
+    # S-4 still holds on the new circle: seen by the latest scan only, it is not an obstacle yet
+    once = _layer()
+    _judge(once, [scan_of(), post])
+    flicker = once.verdict(1 / 15 + 0.05, curvature=1.0, v_ref=0.9, v=0.9)
+    assert not flicker.stop and once.obstacle is None
+    # ... and confirmed by the next scan that sees it again
+    once.update(post, 2 / 15)
+    assert once.verdict(2 / 15, curvature=1.0, v_ref=0.9, v=0.9).stop
+
+
 def test_turning_on_the_spot_needs_a_free_turning_circle() -> None:
     layer = _layer()
     side = scan_of(segments=[(0.5, 0.9, 1.5, 0.9)])  # a wall 0.9 m to the left, beside the front

@@ -279,6 +279,19 @@ class DriveStatus:
         }
 
 
+@dataclass(frozen=True, slots=True)
+class _SteerChoice:
+    """What :meth:`Drive._steer_clear` found on the scan ``scans`` for the follower's circle
+    ``curvature`` (turning on the spot: ``rotating``): ``free`` (that circle itself), a way
+    round (``way``: curvature, speed) or neither (both None/False)."""
+
+    scans: int
+    rotating: bool
+    curvature: float
+    free: bool
+    way: tuple[float, float] | None
+
+
 def _position_sigma(est: Estimate) -> float:
     """m: the larger semi-axis of the position's 1-σ ellipse."""
     a, b, d = est.cov[0][0], est.cov[0][1], est.cov[1][1]
@@ -421,7 +434,8 @@ class Drive:
         self._odom_last: tuple[float, float] | None = None
         self._scans_seen = 0
         self._kept_clear_at = -math.inf
-        self._steer_cache: tuple[tuple[int, bool], tuple[float, float] | None] | None = None
+        self._steer_cache: _SteerChoice | None = None
+        self._steer_free = False  # whether the last search found the follower's own circle free
         self._route_offsets: np.ndarray = np.zeros(0)
         self._route_surfaces: list[str] = []
         self._route_slopes: list[float] = []
@@ -877,34 +891,37 @@ class Drive:
         if self.lidar.moving_near(4.0):
             return follow  # never squeeze past something that moves: wait for it
         assert self.follower is not None
-        # one search per scan: between scans nothing new is known; when the last found no free
-        # circle, one every half second (a robot held by a parked car need not search at 15 Hz)
-        key = (self.lidar.scans, follow.rotating)
-        if (
-            self._steer_cache is not None
-            and self._steer_cache[1] is None
-            and self._steer_cache[0][1] == follow.rotating
-            and self.lidar.scans - self._steer_cache[0][0] < 8
-        ):
-            return follow
-        if self._steer_cache is not None and self._steer_cache[0] == key:
-            choice = self._steer_cache[1]
-            if choice is None:
+        # One search per scan and circle of the follower: between scans nothing new is known,
+        # but a circle the follower bent since the search is searched again (its own first: is
+        # it free?) before it goes out. A way round found on this scan stays free on it whatever
+        # the follower asks. When the last search found no free circle at all, one every half
+        # second (a robot held by a parked car need not search at 15 Hz; the lidar layer judges
+        # the follower's circle meanwhile).
+        scans, last = self.lidar.scans, self._steer_cache
+        if last is not None and last.rotating == follow.rotating:
+            if not last.free and last.way is None and scans - last.scans < 8:
                 return follow
-            kappa, v_max = choice
-            v = min(follow.v if not follow.rotating else v_max, v_max)
-            return dataclasses.replace(follow, v=v, curvature=kappa, yaw_rate=v * kappa, rotating=False)
+            if last.scans == scans and last.way is not None:
+                kappa, v_max = last.way
+                v = min(follow.v if not follow.rotating else v_max, v_max)
+                return dataclasses.replace(follow, v=v, curvature=kappa, yaw_rate=v * kappa, rotating=False)
+            if last.scans == scans and last.free and last.curvature == follow.curvature:
+                return follow
         chosen = self._steer_search(follow)
-        self._steer_cache = (key, None if chosen is follow else (chosen.curvature, chosen.v))
+        way = None if chosen is follow else (chosen.curvature, chosen.v)
+        free = chosen is follow and self._steer_free
+        self._steer_cache = _SteerChoice(scans, follow.rotating, follow.curvature, free, way)
         return chosen
 
     def _steer_search(self, follow: FollowCommand) -> FollowCommand:
         assert self.follower is not None
         lim = self.robot.limits
         creep = self.config.follower.min_speed
+        self._steer_free = False
         if not follow.rotating:
             self.lidar.set_motion(follow.curvature, follow.v, self.follower.speed_limit)
             if self.lidar.distance_on(follow.curvature) > self.lidar.stop_distance + self.config.clear_ahead:
+                self._steer_free = True
                 return follow
         est = self.estimate
         base = follow.curvature if not follow.rotating else (1.0 if follow.yaw_rate >= 0 else -1.0)

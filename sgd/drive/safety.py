@@ -43,7 +43,11 @@ object when it spans at least max(1, ⌊w / (r·Δφ)⌋) beams —
 never more than a 50 mm object must produce at its range, so none is missed, while a lone
 spurious return closer than 4.3 m (where a real 50 mm object gives two or more) is ignored.
 An object must also be seen in two consecutive scans (the distance used is the larger of the
-last two), which costs 67 ms at 15 Hz.
+last two), which costs 67 ms at 15 Hz. Both scans are judged on the circle each command drives
+(not on the one commanded when they came): a circle the follower bends between two scans is
+judged before its first command goes out, and an object the last two scans both saw is
+confirmed on it at once, while an echo only one scan holds never brings the distance nearer
+than the other scan's sighting (the farther counts), on any circle.
 
 **The corridor.** The lidar's points are expressed along the circle the robot is steering
 (the follower's curvature): distance along it and distance from its centre; a point is in
@@ -301,6 +305,26 @@ def min_beams(range_m: float, *, width: float, step_rad: float) -> int:
 
 
 @dataclass(frozen=True, slots=True)
+class _Scan:
+    """One scan's echoes as the corridor judges them: every beam's range (m, 0 = no echo: a
+    dropout inside a cluster), the echoes' beam, range and position in base_footprint, and per
+    echo whether it moves, the metres added to its distance (a door's wall) and whether it is a
+    known post."""
+
+    t: float
+    ranges: NDArray[np.float64]  # every beam's
+    # the echoes (0.05 m to the slow-down distance + 4 m)
+    beam: NDArray[np.int64]
+    r: NDArray[np.float64]
+    px: NDArray[np.float64]
+    py: NDArray[np.float64]
+    # per echo, as found when the scan came (the door and the posts set then)
+    moving: NDArray[np.bool_]
+    extra: NDArray[np.float64]
+    post: NDArray[np.bool_]
+
+
+@dataclass(frozen=True, slots=True)
 class ObstacleAhead:
     """The nearest object in the way: ``distance`` (m from the lidar along the corridor), its
     nearest point (x, y in base_footprint), beams and range, and the time of the scan."""
@@ -339,8 +363,13 @@ class LidarLayer:
         self.step_rad = math.radians(0.3333)
         self._ranges = np.zeros(0)
         self._scan_t = 0.0
-        self._previous: ObstacleAhead | None = None  # nearest object of the scan before
+        # the last two scans (S-4's two), and the nearest object of each in the corridor of the
+        # circle and margin ``_judged_on`` (curvature, margin, scan count)
+        self._latest: _Scan | None = None
+        self._before: _Scan | None = None
+        self._previous: ObstacleAhead | None = None
         self._current: ObstacleAhead | None = None
+        self._judged_on: tuple[float, float, int] | None = None
         self._stopped_since: float | None = None
         self._clear_since: float | None = None
         self._curvature = 0.0
@@ -409,9 +438,13 @@ class LidarLayer:
         self._moving = self._classify(t)
         self._extra = self._door_extra()
         self._post = self._post_echoes()
-        # Each scan is judged once: in the corridor of the latest command's circle (to stop),
-        # and along the path ahead (to slow down early).
-        self._previous, self._current = self._current, self._nearest(self._curvature)
+        self._before, self._latest = (
+            self._latest,
+            _Scan(t, ranges, *self._echoes, self._moving, self._extra, self._post),
+        )
+        # The corridor (to stop) is judged for every command on the circle it drives, by the
+        # verdict (:meth:`_judge`: not here — the command's circle is not known yet); the path
+        # ahead (to slow down early) once per scan.
         self._previous_path, self._current_path = self._current_path, self._on_path()
         self._sweep = self._sweep_clear()
 
@@ -463,12 +496,13 @@ class LidarLayer:
         self.post_echoes = int(out.sum())
         return out
 
-    def _margins(self, n: int) -> NDArray[np.float64] | float:
-        """The corridor's margin per echo: none for a known post of the gap being passed."""
-        extra = np.where(self._moving, self.config.moving_margin, 0.0) if len(self._moving) == n else 0.0
+    def _margins(self, scan: _Scan) -> NDArray[np.float64] | float:
+        """The corridor's margin per echo of ``scan``: none for a known post of the gap being passed."""
+        n = len(scan.px)
+        extra = np.where(scan.moving, self.config.moving_margin, 0.0) if len(scan.moving) == n else 0.0
         margin = self.margin + extra
-        if len(self._post) == n and self._post.any():
-            margin = np.where(self._post, 0.0, margin)
+        if len(scan.post) == n and scan.post.any():
+            margin = np.where(scan.post, 0.0, margin)
         return margin
 
     def _door_extra(self) -> NDArray[np.float64]:
@@ -556,13 +590,39 @@ class LidarLayer:
 
     # -- the corridor -----------------------------------------------------------------------------
 
-    def _nearest(self, curvature: float) -> ObstacleAhead | None:
-        """The nearest object in the corridor of the circle with ``curvature`` (1/m) in this scan."""
-        beam, _r, px, py = self._echoes
-        if beam.size == 0:
+    def _judge(self, curvature: float) -> None:
+        """The nearest object of each of the last two scans in the corridor of the circle with
+        ``curvature`` at the margin now; done again whenever the circle, the margin or the scan
+        changed since the last judgement.
+
+        **S-4's two scans, and a circle bent between two scans.** An object counts when the last
+        two scans *both* show it in the corridor of the circle commanded *now* (:func:`_twice`):
+        both scans are judged on that circle, whichever circle was commanded when each came. An
+        object the two scans both saw is therefore confirmed at once when the follower bends its
+        circle onto it between two scans (judging the scan before on the circle of its own time
+        would have kept the new circle unconfirmed until the next scan, 67 ms later, and two
+        more cycles would have gone out on it); a spurious echo that only one scan holds never
+        brings the distance nearer than what the other scan saw on that circle, on whatever
+        circle: the farther of the two sightings counts. Neither scan is moved by the robot's
+        motion between them (one scan period: a few cm, a few degrees), as before.
+        """
+        key = (curvature, self.margin, self.scans)
+        if key == self._judged_on:
+            return
+        self._judged_on = key
+        latest, before = self._latest, self._before
+        self._current = self._nearest(curvature) if latest is not None else None
+        self._previous = self._nearest(curvature, before) if before is not None else None
+
+    def _nearest(self, curvature: float, scan: _Scan | None = None) -> ObstacleAhead | None:
+        """The nearest object in the corridor of the circle with ``curvature`` (1/m) in ``scan``
+        (default: the latest)."""
+        scan = scan if scan is not None else self._latest
+        if scan is None or scan.beam.size == 0:
             return None
+        px, py = scan.px, scan.py
         # what moves gets more room: it may walk into the way before the robot is past
-        margin = self._margins(len(px))
+        margin = self._margins(scan)
         half = self.body_half_width + margin
         if abs(curvature) < 1e-4:
             along = px
@@ -580,23 +640,23 @@ class LidarLayer:
             outer = math.hypot(r_abs + self.body_half_width, self.front) + margin
             inside = (rho >= inner) & (rho <= outer) & (theta >= 0.0) & (theta <= math.pi)
         distance = along - self.mount[0]
-        if len(self._extra) == len(distance):
-            distance = distance + self._extra
-        return self._objects(np.nonzero(inside & (distance <= self.slow_distance + 2.0))[0], distance)
+        if len(scan.extra) == len(distance):
+            distance = distance + scan.extra
+        return self._objects(scan, np.nonzero(inside & (distance <= self.slow_distance + 2.0))[0], distance)
 
-    def _objects(self, sel: NDArray[np.int64], distance: NDArray[np.float64]) -> ObstacleAhead | None:
-        """The nearest object among the echoes ``sel`` (``distance`` per echo) that passes the beam rule."""
+    def _objects(self, scan: _Scan, sel: NDArray[np.int64], distance: NDArray[np.float64]) -> ObstacleAhead | None:
+        """The nearest object among the echoes ``sel`` of ``scan`` (``distance`` per echo) that passes the beam rule."""
         if sel.size == 0:
             return None
-        beam, r, px, py = self._echoes
+        beam, r, px, py, ranges = scan.beam, scan.r, scan.px, scan.py, scan.ranges
         idx = beam[sel]
         # clusters: runs of consecutive beams whose ranges do not jump; a single beam without an
         # echo inside a run (a dropout) does not split it — the object spans it all the same
         gap = np.diff(idx)
         bridged = np.zeros(len(gap), dtype=bool)
         if len(gap):
-            between = np.clip(idx[:-1] + 1, 0, max(len(self._ranges) - 1, 0))
-            no_echo = self._ranges[between] <= 0.05 if len(self._ranges) else np.zeros(len(gap), dtype=bool)
+            between = np.clip(idx[:-1] + 1, 0, max(len(ranges) - 1, 0))
+            no_echo = ranges[between] <= 0.05 if len(ranges) else np.zeros(len(gap), dtype=bool)
             bridged = (gap == 2) & no_echo
         breaks = np.nonzero(((gap > 1) & ~bridged) | (np.abs(np.diff(r[sel])) > self.config.cluster_gap))[0] + 1
         best: ObstacleAhead | None = None
@@ -608,15 +668,15 @@ class LidarLayer:
             j = int(run[np.argmin(distance[run])])
             d = float(distance[j])
             if best is None or d < best.distance:
-                best = ObstacleAhead(d, (float(px[j]), float(py[j])), span, rmin, self._scan_t)
+                best = ObstacleAhead(d, (float(px[j]), float(py[j])), span, rmin, scan.t)
         return best
 
     def _on_path(self) -> ObstacleAhead | None:
         """The nearest object on the path ahead (the follower's, in base_footprint) in this scan."""
-        path = self._path
-        beam, _r, px, py = self._echoes
-        if path is None or len(path) < 2 or beam.size == 0:
+        path, scan = self._path, self._latest
+        if path is None or len(path) < 2 or scan is None or scan.beam.size == 0:
             return None
+        px, py = scan.px, scan.py
         # only echoes near the path's box can be near the path
         reach = self.body_half_width + self.margin + self.config.moving_margin
         lo, hi = path.min(axis=0) - reach, path.max(axis=0) + reach
@@ -640,9 +700,9 @@ class LidarLayer:
         t0 = np.minimum(np.maximum((rel0 * d).sum(axis=1), 0.0), legs)
         k0 = int(np.argmin(np.hypot(*(rel0 - t0[:, None] * d).T)))
         distance = along - (cum[k0] + t0[k0])
-        if len(self._extra) == len(px):
-            distance = distance + self._extra[box]
-        margin = self._margins(len(px))
+        if len(scan.extra) == len(px):
+            distance = distance + scan.extra[box]
+        margin = self._margins(scan)
         margin_box = margin[box] if isinstance(margin, np.ndarray) else margin
         inside = (
             (gap[rows, j] <= self.body_half_width + margin_box)
@@ -651,7 +711,7 @@ class LidarLayer:
         )
         full = np.full(len(px), np.inf)
         full[box] = distance
-        return self._objects(box[inside], full)
+        return self._objects(scan, box[inside], full)
 
     def distance_on(self, curvature: float) -> float:
         """m from the lidar to the nearest object on the circle of ``curvature`` in the last scan (inf: none)."""
@@ -723,6 +783,9 @@ class LidarLayer:
             self.forget("the lidar is stale")
             return _stale(2, self.name, "lidar", self.watch.age(now))
         self.set_motion(0.0 if rotating else curvature, v_ref if v is None else v, v_ref)
+        # the last two scans judged on the circle this command drives, not on the one commanded
+        # when they came: a circle bent between two scans is judged before it goes out
+        self._judge(self._curvature)
         # the memory's sweep of a turn only for a turn (the flag does not matter to a forward command)
         rotate = self.rotation_free(yaw_rate) if rotating else self._sweep
         seen = _twice(self._current, self._previous)
