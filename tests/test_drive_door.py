@@ -19,6 +19,7 @@ blind-lidar test takes from it the moment the door approach begins.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 
@@ -53,6 +54,23 @@ class DoorDrive:
     approach_at: float | None
 
 
+def _park_drive_to_bt21(
+    scenario: Scenario, start: str, *, landmarks: bool, on_cycle: Callable[..., None] | None = None
+) -> HeadlessResult:
+    """``scenario`` driven from ``start`` to Berliner Tor 21 on the park, as ``sgd drive --sim`` does."""
+    return run_headless(
+        scenario,
+        "Berliner Tor 21",
+        start=start,
+        routes=kit.park_routes(),
+        robot=default_robot(),
+        low_barriers=kit.park_barriers(),
+        world=kit.park_world(),
+        landmarks=_landmarks() if landmarks else [],
+        on_cycle=on_cycle,
+    )
+
+
 @cache
 def _door_drive(start: str, landmarks: bool) -> DoorDrive:
     """The drive from ``start`` to Berliner Tor 21 with RTK, seed 1 (once per process: seeded)."""
@@ -64,16 +82,8 @@ def _door_drive(start: str, landmarks: bool) -> DoorDrive:
         if drive.door_approach and not approach:
             approach.append(sim.time)
 
-    res = run_headless(
-        Scenario(seed=1, gnss=GnssConfig(model="rtk")),
-        "Berliner Tor 21",
-        start=start,
-        routes=kit.park_routes(),
-        robot=default_robot(),
-        low_barriers=kit.park_barriers(),
-        world=kit.park_world(),
-        landmarks=_landmarks() if landmarks else [],
-        on_cycle=watch,
+    res = _park_drive_to_bt21(
+        Scenario(seed=1, gnss=GnssConfig(model="rtk")), start, landmarks=landmarks, on_cycle=watch
     )
     return DoorDrive(res, tuple(echoes), approach[0] if approach else None)
 
@@ -129,15 +139,8 @@ def test_a_blind_lidar_in_the_door_approach_stops_the_wheels() -> None:
     plain = _door_drive(start, True)  # the fault-free drive (the door test's, driven once)
     assert plain.result.state == "arrived" and plain.approach_at is not None, "the approach never began"
     at = plain.approach_at + 0.5
-    res = run_headless(
-        Scenario(seed=1, gnss=GnssConfig(model="rtk"), faults=(FaultSpec(at, "lidar", "blind"),)),
-        "Berliner Tor 21",
-        start=start,
-        routes=kit.park_routes(),
-        robot=default_robot(),
-        low_barriers=kit.park_barriers(),
-        world=kit.park_world(),
-        landmarks=_landmarks(),
+    res = _park_drive_to_bt21(
+        Scenario(seed=1, gnss=GnssConfig(model="rtk"), faults=(FaultSpec(at, "lidar", "blind"),)), start, landmarks=True
     )
     fig = res.fault_figures()[0]
     assert fig["applied_at"] is not None and res.drive.checker.events, fig

@@ -56,6 +56,7 @@ from sgd.drive.doorway import (
     aim_at_door,
     door_start,
     door_walls,
+    door_xy,
     footprint_distance,
     leave_door,
     trim_to_door,
@@ -1148,8 +1149,7 @@ class Drive:
         if exit_door:
             # a route that leaves by a door begins where a robot at the door stands: not on its
             # wall, where a way drawn up to it begins (sgd.drive.doorway.leave_door)
-            exy = self.frame.to_xy([float(exit_door["lat"])], [float(exit_door["lon"])])
-            exit_xy = (float(np.atleast_1d(exy[0])[0]), float(np.atleast_1d(exy[1])[0]))
+            exit_xy = door_xy(exit_door, self.frame)
             rule = self.config.door
             path = leave_door(
                 path,
@@ -1162,17 +1162,16 @@ class Drive:
         if door:
             # the door's wall from the map's buildings: the goal moved back from it where the way
             # in front of the door is drawn against it (sgd.drive.doorway)
-            dxy = self.frame.to_xy([float(door["lat"])], [float(door["lon"])])
-            door_xy = (float(np.atleast_1d(dxy[0])[0]), float(np.atleast_1d(dxy[1])[0]))
+            goal_xy = door_xy(door, self.frame)
             rule = self.config.door
-            walls = door_walls(self._landmarks, self.frame, door_xy)
-            self.door = (door_xy, walls)
+            walls = door_walls(self._landmarks, self.frame, goal_xy)
+            self.door = (goal_xy, walls)
             # a way that runs into the door's wall beside the door: its last metres laid at the door
-            around = door_walls(self._landmarks, self.frame, door_xy, reach=rule.aim_lead + 2.0)
+            around = door_walls(self._landmarks, self.frame, goal_xy, reach=rule.aim_lead + 2.0)
             others = np.asarray([w for w in around if not any(np.allclose(w, v) for v in walls)]).reshape(-1, 4)
             path = aim_at_door(
                 path,
-                door_xy,
+                goal_xy,
                 walls,
                 self.robot.geometry,
                 clearance=rule.goal_clearance,

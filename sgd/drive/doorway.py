@@ -43,6 +43,7 @@ __all__ = [
     "aim_at_door",
     "door_start",
     "door_walls",
+    "door_xy",
     "footprint_distance",
     "leave_door",
     "segment_distances",
@@ -334,6 +335,12 @@ def aim_at_door(
     return np.vstack([path[:k], start[None, :], goal[None, :]])
 
 
+def door_xy(door: Mapping[str, Any], frame: LocalFrame) -> tuple[float, float]:
+    """A route document's door (``{"lat": …, "lon": …}``) in ``frame``'s metres (x east, y north)."""
+    x, y = frame.to_xy([float(door["lat"])], [float(door["lon"])])
+    return float(np.atleast_1d(x)[0]), float(np.atleast_1d(y)[0])
+
+
 def door_start(
     route: Mapping[str, Any], features: Sequence[MapFeature], geometry: Geometry, *, rule: DoorRule | None = None
 ) -> tuple[float, float, float] | None:
@@ -354,9 +361,7 @@ def door_start(
     frame = LocalFrame(float(wps[0]["lat"]), float(wps[0]["lon"]))
     x, y = frame.to_xy([float(w["lat"]) for w in wps], [float(w["lon"]) for w in wps])
     path = np.column_stack([np.atleast_1d(x), np.atleast_1d(y)])
-    dxy = frame.to_xy([float(door["lat"])], [float(door["lon"])])
-    door_xy = (float(np.atleast_1d(dxy[0])[0]), float(np.atleast_1d(dxy[1])[0]))
-    walls = door_walls(features, frame, door_xy, reach=rule.aim_lead)
+    walls = door_walls(features, frame, door_xy(door, frame), reach=rule.aim_lead)
     cut = leave_door(path, walls, geometry, clearance=rule.start_clearance, search=rule.aim_lead)
     if cut is path:
         return None
