@@ -35,6 +35,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from sgd.geo import LocalFrame
 from sgd.osm.model import Node, OsmData, OsmHeader, Way
@@ -529,13 +530,14 @@ class _Carriageways:
                     half.append(width)
         self._lines = lines
         self._half = np.array(half)
+        self._reach = float(self._half.max(initial=0.0))  # the widest half width: the query's radius
         self._tree = shapely.STRtree(lines)
         self._xy = xy
 
     def inside(self, node: int) -> bool:
         """Whether the (generated or OSM) node lies more than the tolerance inside any carriageway."""
         point = self._shapely.Point(self._xy(node))
-        near = self._tree.query(point, predicate="dwithin", distance=float(self._half.max(initial=0.0)))
+        near = self._tree.query(point, predicate="dwithin", distance=self._reach)
         return any(self._lines[k].distance(point) < self._half[k] - _INSIDE_TOLERANCE_M for k in near.tolist())
 
     def crossed(self, a: int, b: int) -> bool:
@@ -620,28 +622,11 @@ def _mapped_sides_of_inferred(data: OsmData) -> dict[int, Way]:
     a, b = np.array(seg_a), np.array(seg_b)
     tree = shapely.STRtree(shapely.linestrings(np.stack([a, b], axis=1)))
     direction = (b - a) / np.linalg.norm(b - a, axis=1)[:, None]
-    cos_max = math.cos(math.radians(_MAPPED_SIDE_ANGLE_DEG))
     out: dict[int, Way] = {}
     for road in inferred:
         points = [at[r] for r in road.nodes if r in at]
         half = _num(road.tags, "sgd:road:width", 6.0) / 2.0
-        covered = {"left": 0, "right": 0}
-        samples = 0
-        for p, q in itertools.pairwise(points):
-            length = math.hypot(q[0] - p[0], q[1] - p[1])
-            if length < 0.05:
-                continue
-            tx, ty = (q[0] - p[0]) / length, (q[1] - p[1]) / length
-            for k in range(max(1, round(length / _MAPPED_SIDE_STEP_M))):
-                f = (k + 0.5) / max(1, round(length / _MAPPED_SIDE_STEP_M))
-                cx, cy = p[0] + f * (q[0] - p[0]), p[1] + f * (q[1] - p[1])
-                samples += 1
-                for side, sign in (("left", 1.0), ("right", -1.0)):
-                    mid = half + _MAPPED_SIDE_BAND_M / 2.0
-                    probe = shapely.Point(cx - sign * ty * mid, cy + sign * tx * mid)
-                    hits = tree.query(probe, predicate="dwithin", distance=_MAPPED_SIDE_BAND_M / 2.0)
-                    if any(abs(direction[h, 0] * tx + direction[h, 1] * ty) >= cos_max for h in hits.tolist()):
-                        covered[side] += 1
+        covered, samples = _side_coverage(points, half, tree, direction)
         if not samples:
             continue
         left, right = _way_sides(road.tags)
@@ -659,6 +644,37 @@ def _mapped_sides_of_inferred(data: OsmData) -> dict[int, Way]:
             del tags["sgd:sidewalk"]
         out[road.id] = Way(road.id, list(road.nodes), tags, dict(road.meta))
     return out
+
+
+def _side_coverage(
+    points: list[tuple[float, float]], half: float, tree: Any, direction: NDArray[np.float64]
+) -> tuple[dict[str, int], int]:
+    """Per side of a road (its centreline ``points`` in metres, ``half`` its half width), how many
+    of its sample points (one every ``_MAPPED_SIDE_STEP_M``) have a mapped footway beside them —
+    a segment of ``tree`` (unit ``direction`` per segment) within the band beyond the kerb and
+    within ``_MAPPED_SIDE_ANGLE_DEG`` of the road — and how many sample points there are."""
+    import shapely
+
+    cos_max = math.cos(math.radians(_MAPPED_SIDE_ANGLE_DEG))
+    mid = half + _MAPPED_SIDE_BAND_M / 2.0
+    covered = {"left": 0, "right": 0}
+    samples = 0
+    for p, q in itertools.pairwise(points):
+        length = math.hypot(q[0] - p[0], q[1] - p[1])
+        if length < 0.05:
+            continue
+        tx, ty = (q[0] - p[0]) / length, (q[1] - p[1]) / length
+        steps = max(1, round(length / _MAPPED_SIDE_STEP_M))
+        for k in range(steps):
+            f = (k + 0.5) / steps
+            cx, cy = p[0] + f * (q[0] - p[0]), p[1] + f * (q[1] - p[1])
+            samples += 1
+            for side, sign in (("left", 1.0), ("right", -1.0)):
+                probe = shapely.Point(cx - sign * ty * mid, cy + sign * tx * mid)
+                hits = tree.query(probe, predicate="dwithin", distance=_MAPPED_SIDE_BAND_M / 2.0)
+                if any(abs(direction[h, 0] * tx + direction[h, 1] * ty) >= cos_max for h in hits.tolist()):
+                    covered[side] += 1
+    return covered, samples
 
 
 def _passes(way: Way, node_id: int) -> bool:
