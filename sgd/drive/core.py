@@ -824,6 +824,7 @@ class Drive:
             band=rule.band,
             reach=rule.reach,
             front_clearance=rule.front_clearance,
+            search=rule.search,
         )
 
     def _pass_gaps(self, est: Estimate, follow: FollowCommand) -> None:

@@ -46,6 +46,7 @@ __all__ = [
     "door_xy",
     "footprint_distance",
     "leave_door",
+    "seen_walls",
     "segment_distances",
     "trim_to_door",
 ]
@@ -77,6 +78,10 @@ class DoorRule:
         A path that meets the door's wall head-on (its last ``aim_lead`` m within
         ``aim_max_deg`` of the wall's normal) has its last ``aim_lead`` m laid straight at the
         door (:func:`aim_at_door`).
+    search
+        m either side of a mapped wall within which the lidar looks for the wall as it stands
+        (:func:`seen_walls`): a traced outline is off by decimetres (a building of the
+        simulator's world by N(0, 0.3 m) per axis, :class:`sgd.sim.scenario.MapErrorConfig`).
     start_clearance
         m the footprint keeps from the walls at the door where a route that leaves by a door
         begins (:func:`door_start`): where a robot at that door stands, facing along the path.
@@ -93,6 +98,7 @@ class DoorRule:
     goal_clearance: float = 0.10
     aim_lead: float = 5.0
     aim_max_deg: float = 45.0
+    search: float = 0.8
     start_clearance: float = 0.30
 
     def __post_init__(self) -> None:
@@ -106,6 +112,7 @@ class DoorRule:
             "goal_clearance",
             "aim_lead",
             "aim_max_deg",
+            "search",
             "start_clearance",
         ):
             value = getattr(self, name)
@@ -154,6 +161,76 @@ def segment_distances(
     t = np.clip(((px[:, None] - x1) * ux + (py[:, None] - y1) * uy) / length2, 0.0, 1.0)
     d = np.hypot(x1 + t * ux - px[:, None], y1 + t * uy - py[:, None])
     return np.asarray(d.min(axis=1), dtype=float)
+
+
+@dataclass(frozen=True, slots=True)
+class WallFit:
+    """What makes a run of echoes a wall as it stands (:func:`seen_walls`): at least
+    ``min_echoes`` echoes spread over ``min_span`` m along it, within ``max_turn_deg`` of the
+    mapped wall's direction and with ``max_rms`` m of scatter about their line; ``bin`` is the
+    width (m) of the offsets' histogram whose fullest window finds the wall's offset. A person,
+    a bin or a bicycle beside the wall is no straight run of a metre: it never moves the wall."""
+
+    min_echoes: int = 8
+    min_span: float = 0.8
+    max_turn_deg: float = 6.0
+    max_rms: float = 0.04
+    bin: float = 0.1
+
+
+def seen_walls(
+    px: NDArray[np.float64],
+    py: NDArray[np.float64],
+    walls: NDArray[np.float64],
+    *,
+    search: float,
+    fit: WallFit = WallFit(),
+) -> NDArray[np.float64]:
+    """The door's ``walls`` (rows x1, y1, x2, y2) moved to where the echoes (``px``, ``py``, the
+    same frame) show them: per wall, the echoes within ``search`` m of it whose offsets from
+    it gather in one ``fit.bin``-wide window are fitted with a line (total least squares); where
+    that run is a wall (:class:`WallFit`), the wall's ends are projected onto the line; else
+    the wall stays as mapped.
+
+    A traced outline is off by decimetres; the door approach judges the echoes within ``band``
+    of the door's wall with the door's stop distance, so a wall 0.3 m off the map would hold the
+    robot at the full stop distance, short of the door. Only a straight run of echoes nearly
+    parallel to the mapped wall moves it — an obstacle by the door keeps the full stop distance.
+    """
+    out = np.array(walls, dtype=float).reshape(-1, 4)
+    if len(px) == 0:
+        return out
+    cos_turn = math.cos(math.radians(fit.max_turn_deg))
+    for k, (x1, y1, x2, y2) in enumerate(out.copy()):
+        tx, ty = x2 - x1, y2 - y1
+        length = math.hypot(tx, ty)
+        if length <= 1e-6:
+            continue
+        tx, ty = tx / length, ty / length
+        along = (px - x1) * tx + (py - y1) * ty
+        offset = -(px - x1) * ty + (py - y1) * tx
+        near = (np.abs(offset) <= search) & (along >= -search) & (along <= length + search)
+        if int(near.sum()) < fit.min_echoes:
+            continue
+        # the wall's offset: the fullest window of the offsets (a sliding window over the sorted ones)
+        o = np.sort(offset[near])
+        ends = np.searchsorted(o, o + fit.bin, side="right")
+        best = int(np.argmax(ends - np.arange(len(o))))
+        lo, hi = o[best], o[best] + fit.bin
+        run = near & (offset >= lo - 1e-9) & (offset <= hi + 1e-9)
+        if int(run.sum()) < fit.min_echoes or float(np.ptp(along[run])) < fit.min_span:
+            continue
+        pts = np.column_stack([px[run], py[run]])
+        centre = pts.mean(axis=0)
+        _, sv, vt = np.linalg.svd(pts - centre, full_matrices=False)
+        direction = vt[0]
+        rms = float(sv[1]) / math.sqrt(len(pts))
+        if abs(float(direction[0] * tx + direction[1] * ty)) < cos_turn or rms > fit.max_rms:
+            continue
+        for j, (ex, ey) in enumerate(((x1, y1), (x2, y2))):
+            t = (ex - centre[0]) * direction[0] + (ey - centre[1]) * direction[1]
+            out[k, 2 * j : 2 * j + 2] = centre + t * direction
+    return out
 
 
 def footprint_distance(

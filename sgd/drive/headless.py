@@ -180,13 +180,16 @@ class HeadlessResult:
     def door_distance(self) -> float | None:
         """m from the door the last route was sent to (its ``to.door``) to the nearest point of
         the robot's true footprint at the end (0: the door is under the footprint); ``None``
-        for a destination without a door (a position, a node)."""
+        for a destination without a door (a position, a node). The door is the world's: where
+        the map's building is off (map errors), its door is off with it
+        (:meth:`sgd.sim.world.World.true_point`)."""
         if not self.drive.routes_taken:
             return None
         door = (self.drive.routes_taken[-1].get("to") or {}).get("door")
         if not door:
             return None
-        x, y = self._sim_xy([float(door["lat"])], [float(door["lon"])])
+        mx, my = self._sim_xy([float(door["lat"])], [float(door["lon"])])
+        x, y = (np.array([v]) for v in self.sim.world.true_point(float(mx[0]), float(my[0])))
         g = self.drive.robot.geometry
         c, s = math.cos(self.sim.yaw), math.sin(self.sim.yaw)
         dx, dy = float(x[0]) - self.sim.x, float(y[0]) - self.sim.y

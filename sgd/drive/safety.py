@@ -90,7 +90,7 @@ from numpy.typing import NDArray
 from sgd.devices.feather import LaserFilter
 from sgd.devices.messages import LaserRange, LidarScan, TouchReading
 from sgd.devices.touch import THRESHOLD, HandsMonitor
-from sgd.drive.doorway import segment_distances
+from sgd.drive.doorway import seen_walls, segment_distances
 from sgd.drive.echomemory import EchoMemory, EchoMemoryConfig
 from sgd.errors import ParameterError
 from sgd.robot.params import Robot
@@ -390,12 +390,15 @@ class LidarLayer:
         self.obstacle: ObstacleAhead | None = None
         self.scans = 0
         # the door approach (sgd.drive.doorway): the door's wall in base_footprint, the door,
-        # the band and reach that make an echo the wall's, and the metres added to such an
-        # echo's distance (the stop distance less the door's own); None: no approach
-        self._door: tuple[NDArray[np.float64], tuple[float, float], float, float, float] | None = None
+        # the band and reach that make an echo the wall's, the metres added to such an
+        # echo's distance (the stop distance less the door's own) and the search band of the seen
+        # wall; None: no approach
+        self._door: tuple[NDArray[np.float64], tuple[float, float], float, float, float, float] | None = None
         self._extra = np.zeros(0)
         #: how many echoes of the last scan were judged as the door's wall
         self.door_echoes = 0
+        #: the door's walls as the last scan in the door approach showed them (base_footprint)
+        self.door_walls_seen: NDArray[np.float64] | None = None
         # a narrow passage's known posts (rows x, y, radius in base_footprint; sgd.map.passages)
         self._posts: NDArray[np.float64] | None = None
         self._post = np.zeros(0, dtype=bool)
@@ -456,18 +459,28 @@ class LidarLayer:
         band: float = 0.15,
         reach: float = 2.5,
         front_clearance: float = 0.25,
+        search: float = 0.8,
     ) -> None:
         """The door approach (:mod:`sgd.drive.doorway`) for the next scans: echoes within
         ``band`` m of the door's ``walls`` (rows x1, y1, x2, y2 in base_footprint) and within
         ``reach`` m of the ``door`` that do not move stop the robot ``front_clearance`` m from
-        its front instead of at the stop distance; ``None`` ends it (every echo as any other)."""
+        its front instead of at the stop distance; ``None`` ends it (every echo as any other). The
+        walls are first moved to where the echoes within ``search`` m show them
+        (:func:`sgd.drive.doorway.seen_walls`)."""
         if walls is None or len(walls) == 0:
             self._door = None
             return
         own = (self.front - self.mount[0]) + front_clearance
         if not 0.0 < own <= self.stop_distance:
             raise ParameterError(f"door front_clearance: {front_clearance} m is not within the stop distance")
-        self._door = (np.asarray(walls, dtype=float).reshape(-1, 4), door, band, reach, self.stop_distance - own)
+        self._door = (
+            np.asarray(walls, dtype=float).reshape(-1, 4),
+            door,
+            band,
+            reach,
+            self.stop_distance - own,
+            search,
+        )
 
     def set_posts(self, posts: NDArray[np.float64] | None, *, tolerance: float = 0.08) -> None:
         """The known posts of the gap the robot is lined up with (rows x, y, radius in
@@ -512,12 +525,15 @@ class LidarLayer:
         self.door_echoes = 0
         if self._door is None or len(px) == 0:
             return extra
-        walls, (dx, dy), band, reach, shift = self._door
+        walls, (dx, dy), band, reach, shift, search = self._door
         near = np.hypot(px - dx, py - dy) <= reach
         if len(self._moving) == len(px):
             near &= ~self._moving  # what moves is never the wall
         idx = np.nonzero(near)[0]
         if idx.size:
+            # the wall as the lidar sees it, not as traced (sgd.drive.doorway.seen_walls)
+            walls = seen_walls(px[idx], py[idx], walls, search=search)
+            self.door_walls_seen = walls
             on = segment_distances(px[idx], py[idx], walls) <= band
             extra[idx[on]] = shift
             self.door_echoes = int(on.sum())

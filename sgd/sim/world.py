@@ -22,7 +22,7 @@ import itertools
 import logging
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,6 +35,7 @@ from sgd.sim.scenario import MapErrorConfig
 
 __all__ = [
     "BoxGrid",
+    "BuildingMove",
     "PathInfo",
     "World",
     "perturb_world",
@@ -101,6 +102,31 @@ class PathInfo:
     distance: float  # m from the point to the way
 
 
+@dataclass(frozen=True, slots=True)
+class BuildingMove:
+    """Where a building of the simulated world lies against the map's outline
+    (:func:`perturb_world`): turned by ``theta`` radians about the map outline's centre
+    (``cx``, ``cy``), then shifted by (``dx``, ``dy``) m."""
+
+    cx: float
+    cy: float
+    dx: float
+    dy: float
+    theta: float
+
+    def apply(self, x: NDArray[np.float64], y: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Map coordinates → world coordinates."""
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        u, v = x - self.cx, y - self.cy
+        return self.cx + self.dx + c * u - s * v, self.cy + self.dy + s * u + c * v
+
+    def invert(self, x: NDArray[np.float64], y: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """World coordinates → map coordinates."""
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        u, v = x - self.cx - self.dx, y - self.cy - self.dy
+        return self.cx + c * u + s * v, self.cy - s * u + c * v
+
+
 @dataclass
 class World:
     """The simulator's static geometry in a local frame (see the module docstring).
@@ -119,6 +145,9 @@ class World:
         ``(m, 3)`` discs x, y, radius; ``disc_height``, ``disc_kind`` ("tree", "bollard"), ``disc_id``.
     path_seg
         ``(k, 4)`` segments of walkable ways; ``path_way`` their way ids.
+    moves
+        Per building way id, how the building lies against the map's outline (empty: the world
+        is the map; :func:`perturb_world`).
     """
 
     frame: LocalFrame
@@ -135,6 +164,7 @@ class World:
     path_way: NDArray[np.int64]
     path_nodes: NDArray[np.int64]  # (k, 2) node ids of each path segment
     node_xy: dict[int, tuple[float, float]]
+    moves: dict[int, BuildingMove] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.seg_index = BoxGrid(_seg_boxes(self.seg), cell=10.0)
@@ -145,6 +175,29 @@ class World:
         self._adjacency: dict[int, list[tuple[int, float]]] | None = None
 
     # -- queries ---------------------------------------------------------------------------
+
+    def true_point(self, x: float, y: float, *, reach: float = 0.3) -> tuple[float, float]:
+        """Where a point of the map is in this world: a point within ``reach`` m of a building's
+        mapped outline (a door, an entrance) moves with that building (:attr:`moves`); any
+        other point is where the map has it."""
+        if not self.moves:
+            return x, y
+        # the world's outlines lie within a metre or two of the map's (MapErrorConfig)
+        idx = self.seg_index.near(x, y, reach + 5.0)
+        best, where = reach, (x, y)
+        for way_id in np.unique(self.seg_id[idx][self.seg_building[idx]]):
+            move = self.moves.get(int(way_id))
+            if move is None:
+                continue
+            s = self.seg[self.seg_id == way_id]
+            x1, y1 = move.invert(s[:, 0], s[:, 1])
+            x2, y2 = move.invert(s[:, 2], s[:, 3])
+            d, _ = _point_segment_distance(x, y, np.column_stack([x1, y1, x2, y2]))
+            if float(d.min()) <= best:
+                best = float(d.min())
+                px, py = move.apply(np.array([x]), np.array([y]))
+                where = (float(px[0]), float(py[0]))
+        return where
 
     def path_at(self, x: float, y: float, *, radius: float = 6.0) -> PathInfo:
         """The nearest walkable way within ``radius`` (else a default paved surface, flat)."""
@@ -466,6 +519,7 @@ def perturb_world(world: World, config: MapErrorConfig, rng: np.random.Generator
     """
     seg = world.seg.copy()
     keep = np.ones(len(seg), dtype=bool)
+    moves: dict[int, BuildingMove] = {}
     for way_id in np.unique(world.seg_id):
         sel = world.seg_id == way_id
         if world.seg_building[sel].any():
@@ -473,10 +527,10 @@ def perturb_world(world: World, config: MapErrorConfig, rng: np.random.Generator
             cx, cy = pts.mean(axis=0)
             th = math.radians(float(rng.normal(0.0, config.building_rotation)))
             dx, dy = rng.normal(0.0, config.building_offset, 2)
-            c, sn = math.cos(th), math.sin(th)
-            u, v = pts[:, 0] - cx, pts[:, 1] - cy
-            moved = np.column_stack([cx + dx + c * u - sn * v, cy + dy + sn * u + c * v])
-            seg[sel] = moved.reshape(-1, 4)
+            move = BuildingMove(float(cx), float(cy), float(dx), float(dy), th)
+            moves[int(way_id)] = move
+            mx, my = move.apply(pts[:, 0], pts[:, 1])
+            seg[sel] = np.column_stack([mx, my]).reshape(-1, 4)
         else:
             if rng.random() < config.missing:
                 keep[sel] = False
@@ -569,6 +623,7 @@ def perturb_world(world: World, config: MapErrorConfig, rng: np.random.Generator
         path_way=world.path_way,
         path_nodes=world.path_nodes,
         node_xy=world.node_xy,
+        moves=moves,
     )
     log.debug(
         "map errors: %d barriers and %d trees/bollards missing, %d unmapped segments, %d unmapped discs",

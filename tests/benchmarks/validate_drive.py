@@ -1,11 +1,16 @@
 """Validation of ``sgd drive`` on the 20 routes between the five validation points (run on demand).
 
     python tests/benchmarks/validate_drive.py [--out docs] [--seed 1] [--models rtk,ublox6] [--no-plots]
-        [--only 'A → B|…'] [--save DIR | --load DIR]
+        [--only 'A → B|…'] [--save DIR | --load DIR] [--world-is-map]
 
 ``--only`` drives a subset (in the order given), ``--save`` writes each drive's figures as it
 ends (its row goes to stderr at once), ``--load`` reports saved drives without driving. The
 drives are ``sgd drive``'s: with the map's landmarks (scan matching, the door's wall).
+
+The simulated world is not the map (``sgd drive --sim``'s default, per seed: buildings off by
+decimetres, unmapped cars, bins and people, :class:`sgd.sim.scenario.MapErrorConfig`);
+``--world-is-map`` drives a world that matches the map instead. The door's distance is to the
+world's door (moved with its building).
 
 The 20 routes include the thesis's main route (U Berliner Tor exit → Berliner Tor 21); a 21st
 drive is the README's ``sgd drive --sim --fast --to "Berliner Tor 21" --from 53.5537574,10.0240248``
@@ -37,15 +42,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from tests.helpers import drive as kit
 
 
-def _run(job: tuple[str, str, str, int]):  # type: ignore[no-untyped-def]
+def _run(job: tuple[str, str, str, int], map_errors: bool):  # type: ignore[no-untyped-def]
     t0 = time.process_time()
-    res = kit.park_run(job)
+    res = kit.park_run(job, map_errors=map_errors)
     return res, time.process_time() - t0
 
 
-def drive(job: tuple[str, str, str, int]) -> dict:
-    """The tests' figures of one park drive, plus the tracks for the plots and the body clearance."""
-    res, cpu = _run(job)
+def drive(job: tuple[str, str, str, int], map_errors: bool = True) -> dict:
+    """The tests' figures of one park drive, plus the tracks for the plots and the body clearance
+    (in the drive's own world: with ``map_errors``, one that is not the map)."""
+    res, cpu = _run(job, map_errors)
     tr = res.trace
     lat, lon = res.drive.frame.to_latlon(np.asarray(tr.est_x), np.asarray(tr.est_y))
     ex, ey = res.sim.frame.to_xy(lat, lon)
@@ -57,11 +63,12 @@ def drive(job: tuple[str, str, str, int]) -> dict:
         "est_xy": np.column_stack([ex, ey]),
         "route_xy": [res.route_xy(k) for k in range(len(res.drive.routes_taken))],
         "wall": res.wall_time,
-        **_body_clearance(np.asarray(tr.true_x), np.asarray(tr.true_y), np.asarray(tr.true_yaw)),
+        "map_errors": map_errors,
+        **_body_clearance(res.sim.world, np.asarray(tr.true_x), np.asarray(tr.true_y), np.asarray(tr.true_yaw)),
     }
 
 
-def _body_clearance(x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> dict:
+def _body_clearance(world, x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> dict:  # type: ignore[no-untyped-def]
     """The smallest distance (m) of the robot's true footprint to a wall, a tree or a bollard of the world.
 
     The simulator has no collision physics: this says whether the robot would have touched
@@ -76,7 +83,6 @@ def _body_clearance(x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> dict:
 
     robot = default_robot()
     g = robot.geometry
-    world = kit.park_world()
     moved = np.hypot(x - x[0], y - y[0])
     after = np.flatnonzero(moved >= 1.5)
     if not len(after):
@@ -234,14 +240,14 @@ def _contact(r: dict) -> str:
     return "yes" if en_route else "at the start only (placed on the outline)"
 
 
-def _drive_all(jobs: list[tuple[str, str, str, int]], save: Path | None) -> list[dict]:
+def _drive_all(jobs: list[tuple[str, str, str, int]], save: Path | None, *, map_errors: bool) -> list[dict]:
     """:func:`drive` over the jobs on :func:`kit.workers` processes, each drive's row to stderr
     (and its figures to ``save``) as soon as it ends; the results in the jobs' order."""
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     out: dict[int, dict] = {}
     with ProcessPoolExecutor(kit.workers()) as pool:
-        futures = {pool.submit(drive, job): i for i, job in enumerate(jobs)}
+        futures = {pool.submit(drive, job, map_errors): i for i, job in enumerate(jobs)}
         for fut in as_completed(futures):
             i = futures[fut]
             r = fut.result()
@@ -267,6 +273,11 @@ def main() -> None:
         help="drive only the routes whose 'start → destination' contains one of these texts, "
         "'|'-separated, in that order (e.g. '→ Berliner Tor 21|README'; 'README' is the README's drive)",
     )
+    parser.add_argument(
+        "--world-is-map",
+        action="store_true",
+        help="drive in a world that matches the map (map errors off; the default world is not the map)",
+    )
     parser.add_argument("--save", type=Path, help="write each drive's figures to this directory as it ends")
     parser.add_argument(
         "--load", type=Path, help="report the drives saved in this directory (by --save) instead of driving"
@@ -287,7 +298,7 @@ def main() -> None:
             saved = [args.load / f"{m}-{sd}-{a}-{b}.pkl".replace(" ", "_") for a, b, m, sd in model_jobs]
             runs[model] = [pickle.loads(f.read_bytes()) for f in saved if f.exists()]
         else:
-            runs[model] = _drive_all(model_jobs, args.save)
+            runs[model] = _drive_all(model_jobs, args.save, map_errors=not args.world_is_map)
         print(report(runs[model], names[model]), flush=True)
     if not args.no_plots and args.load is None and {"rtk", "ublox6"} <= set(runs):
         plots(runs["rtk"], runs["ublox6"], args.out)

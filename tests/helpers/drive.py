@@ -176,8 +176,9 @@ def park_landmarks() -> list[Any]:
 @cache
 def park_world() -> Any:
     """The park's world as the map has it (map errors off): the safety and route-following
-    tests judge the drive against its own map; tests/benchmarks/validate_localisation.py
-    drives a world that is not the map."""
+    tests judge the drive against its own map; :func:`park_run` with ``map_errors`` (the
+    validation scripts' default) and tests/benchmarks/validate_localisation.py drive a world
+    that is not the map."""
     from sgd.sim import Scenario, load_world
     from sgd.sim.scenario import MapErrorConfig
 
@@ -204,11 +205,13 @@ README_START = "53.5537574,10.0240248"
 README = ("README", "Berliner Tor 21")
 
 
-def park_run(job: tuple[str, str, str, int]) -> Any:
+def park_run(job: tuple[str, str, str, int], *, map_errors: bool = False) -> Any:
     """One validation route ``(start, destination, receiver model, seed)`` in the park, driven to
     its end as ``sgd drive`` drives it: with the map's landmarks (scan matching, and the door's
     wall for the door approach, :mod:`sgd.drive.doorway`). Start ``"README"`` is the README's drive
-    (from :data:`README_START`)."""
+    (from :data:`README_START`). With ``map_errors`` the world is not the map (the scenario's
+    :class:`sgd.sim.scenario.MapErrorConfig`, its own seed, as ``sgd drive --sim`` drives);
+    without, the world is :func:`park_world`."""
     from sgd.drive.headless import run_headless
     from sgd.robot.params import default_robot
     from sgd.sim import Scenario
@@ -223,7 +226,7 @@ def park_run(job: tuple[str, str, str, int]) -> Any:
         routes=park_routes(),
         robot=default_robot(),
         low_barriers=park_barriers(),
-        world=park_world(),
+        world=None if map_errors else park_world(),
         landmarks=park_landmarks(),
     )
 

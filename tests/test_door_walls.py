@@ -1,0 +1,121 @@
+"""The door's wall as the lidar sees it, not as traced (sgd.drive.doorway.seen_walls), and the
+world's door that the simulator measures the arrival against (sgd.sim.world.World.true_point).
+
+A traced outline is off by decimetres. The door approach judges the echoes on the door's wall
+with the door's own stop distance; a wall 0.35 m nearer than the map has it would be "any
+obstacle" and hold the robot at the full stop distance, short of the door::
+
+        y (left)
+        ^
+        |          | mapped wall (x = 3.0)
+        |        | |  wall as it stands (x = 2.65, turned 1°)
+    [robot]--lidar(0.8, 0)-----> x (forward)
+        |        | |
+        |     o     <- a person (r 0.25) beside the door: never "the wall"
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sgd.drive.doorway import WallFit, seen_walls, segment_distances
+from sgd.drive.safety import LidarLayer, SafetyConfig
+from sgd.robot.params import default_robot
+from sgd.sim import Scenario, load_world
+from sgd.sim.scenario import MapErrorConfig
+from tests.test_drive_safety import scan_of
+
+MAPPED = np.array([[3.0, -2.0, 3.0, 2.0]])
+
+
+def _wall_points(x0: float, *, turn_deg: float = 0.0, n: int = 40, half: float = 1.5) -> np.ndarray:
+    """Echoes of a wall through (x0, 0), turned ``turn_deg`` from the y axis, every 2 × ``half`` / n m."""
+    t = np.linspace(-half, half, n)
+    a = math.radians(turn_deg)
+    return np.column_stack([x0 + t * math.sin(a), t * math.cos(a)])
+
+
+def test_a_wall_off_the_map_is_found_where_it_stands() -> None:
+    pts = _wall_points(2.65, turn_deg=1.0)
+    seen = seen_walls(pts[:, 0], pts[:, 1], MAPPED, search=0.8)
+    # the mapped wall's ends, projected onto the wall as it stands: x = 2.65 + y·tan 1°
+    expected_x = 2.65 + np.array([-2.0, 2.0]) * math.tan(math.radians(1.0))
+    assert np.allclose(seen[0, [0, 2]], expected_x, atol=0.01)
+    assert np.allclose(seen[0, [1, 3]], [-2.0, 2.0], atol=0.01)
+    # every echo of it now lies on the wall
+    assert float(segment_distances(pts[:, 0], pts[:, 1], seen).max()) < 0.01
+
+
+def test_a_person_or_a_short_run_never_moves_the_wall() -> None:
+    # a person 0.5 m in front of the wall: an arc of 0.4 m, no wall
+    a = np.linspace(-1.2, 1.2, 30)
+    person = np.column_stack([2.5 - 0.25 * np.cos(a), 0.25 * np.sin(a)])
+    assert np.array_equal(seen_walls(person[:, 0], person[:, 1], MAPPED, search=0.8), MAPPED)
+    # a straight run of 0.5 m (a box): shorter than WallFit.min_span
+    box = _wall_points(2.7, half=0.25, n=20)
+    assert np.array_equal(seen_walls(box[:, 0], box[:, 1], MAPPED, search=0.8), MAPPED)
+    # a long run turned 20° from the mapped wall (a parked car at an angle): not this wall
+    car = _wall_points(2.7, turn_deg=20.0)
+    assert np.array_equal(seen_walls(car[:, 0], car[:, 1], MAPPED, search=0.8), MAPPED)
+    # beyond the search band: not this wall either
+    far = _wall_points(1.9)
+    assert np.array_equal(seen_walls(far[:, 0], far[:, 1], MAPPED, search=0.8), MAPPED)
+    # too few echoes
+    few = _wall_points(2.8, n=WallFit().min_echoes - 1)
+    assert np.array_equal(seen_walls(few[:, 0], few[:, 1], MAPPED, search=0.8), MAPPED)
+
+
+def test_a_person_beside_the_wall_stays_an_obstacle() -> None:
+    wall = _wall_points(2.7)
+    a = np.linspace(-1.2, 1.2, 15)
+    person = np.column_stack([2.2 - 0.25 * np.cos(a), 0.6 + 0.25 * np.sin(a)])
+    pts = np.vstack([wall, person])
+    seen = seen_walls(pts[:, 0], pts[:, 1], MAPPED, search=0.8)
+    assert np.allclose(seen[0, [0, 2]], 2.7, atol=0.01)
+    # the person's echoes are 0.25 m and more from the wall as it stands: beyond the band (0.15)
+    assert float(segment_distances(person[:, 0], person[:, 1], seen).min()) > 0.15
+
+
+def _approach(layer: LidarLayer, wall_x: float, mapped_x: float) -> int:
+    """The echoes the layer judged as the door's wall, facing a wall at ``wall_x`` that the map
+    has at ``mapped_x`` (door at the wall's foot on the robot's axis)."""
+    layer.set_door(
+        np.array([[mapped_x, -2.0, mapped_x, 2.0]]), (mapped_x, 0.0), band=0.15, reach=2.5, front_clearance=0.25
+    )
+    layer.update(scan_of(segments=[(wall_x, -2.0, wall_x, 2.0)]), 0.0)
+    return layer.door_echoes
+
+
+def test_the_door_approach_judges_the_wall_where_it_stands() -> None:
+    layer = LidarLayer(default_robot(), config=SafetyConfig())
+    # the map has the wall 0.35 m beyond where it stands: with the mapped wall alone (band 0.15)
+    # not one echo would be the door's; seen, the wall's echoes within reach of the door are
+    judged = _approach(layer, 1.65, 2.0)
+    assert judged >= WallFit().min_echoes
+    assert layer.door_walls_seen is not None
+    assert np.allclose(layer.door_walls_seen[0, [0, 2]], 1.65, atol=0.02)
+    # the same wall where the map has it: judged as before
+    assert _approach(layer, 2.0, 2.0) >= WallFit().min_echoes
+
+
+def test_a_door_of_the_world_moves_with_its_building() -> None:
+    mapped = load_world(Scenario(map_errors=MapErrorConfig(enabled=False)))
+    world = load_world(Scenario(seed=1))  # map errors on by default
+    assert world.moves and not mapped.moves
+    building = int(mapped.seg_id[mapped.seg_building][0])
+    x, y = (float(v) for v in mapped.seg[mapped.seg_id == building][0, :2])  # a corner of its outline
+    move = world.moves[building]
+    wx, wy = world.true_point(x, y)
+    ex, ey = move.apply(np.array([x]), np.array([y]))
+    assert math.hypot(wx - float(ex[0]), wy - float(ey[0])) < 1e-9
+    # the moved corner is a corner of the world's outline
+    corners = world.seg[world.seg_id == building][:, :2]
+    assert float(np.min(np.hypot(corners[:, 0] - wx, corners[:, 1] - wy))) < 1e-9
+    # a point away from every building stays where the map has it; a world that is the map moves nothing
+    ends = mapped.path_seg[:, :2]
+    away = segment_distances(ends[:, 0], ends[:, 1], mapped.seg[mapped.seg_building]) > 3.0
+    for px, py in ends[away][:20]:
+        assert world.true_point(float(px), float(py)) == (px, py)
+    assert mapped.true_point(x, y) == (x, y)
