@@ -119,3 +119,45 @@ def test_a_door_of_the_world_moves_with_its_building() -> None:
     for px, py in ends[away][:20]:
         assert world.true_point(float(px), float(py)) == (px, py)
     assert mapped.true_point(x, y) == (x, y)
+
+
+def test_a_robot_at_a_door_stands_in_front_of_the_worlds_door() -> None:
+    """``--from ADDRESS`` in a world that is not the map: the simulator puts the robot in front of
+    the world's door (the pose moves with the door's building), where the footprint keeps the
+    door start's clearance from the world's walls; placed at the map's door, it would stand on
+    the world's outline (the validation's "contact at the start" before)."""
+    from sgd.drive.doorway import DoorRule, footprint_distance
+    from sgd.drive.headless import place_scenario
+    from tests.helpers import drive as kit
+
+    geometry = default_robot().geometry
+    route = kit.park_routes().route("Berliner Tor 21", "53.5557262,10.0215752", profile=None)  # to the basketball court
+    assert route["from"]["door"]
+    world = load_world(Scenario(seed=1))
+    scenario = Scenario(seed=1)
+    on_map = place_scenario(scenario, route, "Berliner Tor 21", features=kit.park_landmarks(), geometry=geometry)
+    in_world = place_scenario(
+        scenario, route, "Berliner Tor 21", features=kit.park_landmarks(), geometry=geometry, world=world
+    )
+    assert on_map.start is not None and in_world.start is not None
+    door = route["from"]["door"]
+    dx, dy = (float(v) for v in world.frame.to_xy(door["lat"], door["lon"]))
+    move = world.move_at(dx, dy)
+    assert move is not None
+    mx, my = (float(v) for v in world.frame.to_xy(on_map.start.lat, on_map.start.lon))
+    wx, wy = (float(v) for v in world.frame.to_xy(in_world.start.lat, in_world.start.lon))
+    ex, ey = move.apply(np.array([mx]), np.array([my]))
+    assert math.hypot(wx - float(ex[0]), wy - float(ey[0])) < 0.01
+    assert on_map.heading is not None and in_world.heading is not None
+    turn = (on_map.heading - in_world.heading - math.degrees(move.theta) + 180.0) % 360.0 - 180.0
+    assert abs(turn) < 1e-6
+
+    def clearance(x: float, y: float, heading: float) -> float:
+        """m from the footprint at (x, y, compass heading) to the world's facades (sampled every ≤ 5 cm)."""
+        walls = world.seg[world.seg_building]
+        walls = walls[np.hypot(walls[:, 0] - x, walls[:, 1] - y) < 60.0]
+        pts = np.vstack([np.linspace(w[:2], w[2:], max(2, int(math.hypot(*(w[2:] - w[:2])) / 0.05))) for w in walls])
+        return float(footprint_distance(x, y, math.radians(90.0 - heading), geometry, pts).min())
+
+    assert clearance(wx, wy, in_world.heading) >= DoorRule().start_clearance - 0.05
+    assert clearance(mx, my, on_map.heading) < DoorRule().start_clearance - 0.05

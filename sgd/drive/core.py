@@ -794,14 +794,20 @@ class Drive:
 
     def _approach_door(self, est: Estimate, follow: FollowCommand) -> None:
         """Turn the door approach on for the next scans while the robot is within
-        ``door.approach`` m of the goal and lined up with the path, off otherwise."""
+        ``door.approach`` m of the goal and lined up with the path (``max_*`` to begin,
+        ``stay_*`` once on), off otherwise."""
         rule = self.config.door
+        cross, heading = (
+            (rule.stay_cross_track, rule.stay_heading_deg)
+            if self.door_approach
+            else (rule.max_cross_track, rule.max_heading_deg)
+        )
         on = (
             self.door is not None
             and len(self.door[1]) > 0
             and follow.remaining <= rule.approach
-            and abs(follow.cross_track) <= rule.max_cross_track
-            and abs(follow.heading_error) <= math.radians(rule.max_heading_deg)
+            and abs(follow.cross_track) <= cross
+            and abs(follow.heading_error) <= math.radians(heading)
         )
         self.door_approach = on
         if not on:

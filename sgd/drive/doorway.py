@@ -65,6 +65,11 @@ class DoorRule:
         m from the goal within which the approach is on.
     max_cross_track, max_heading_deg
         Lined up: the follower's cross-track error (m) and heading error (degrees) at most these.
+    stay_cross_track, stay_heading_deg
+        Once on, the approach stays on while the errors are at most these (hysteresis): near
+        the door, the scan matcher moves the estimate into the door's building's frame by that
+        building's error (decimetres), which is a cross-track error against the map's path —
+        the approach must not end there, with the robot held at the full stop distance.
     band
         m either side of the door's wall within which an echo is the wall's.
     reach
@@ -92,6 +97,8 @@ class DoorRule:
     approach: float = 4.0
     max_cross_track: float = 0.35
     max_heading_deg: float = 20.0
+    stay_cross_track: float = 0.6
+    stay_heading_deg: float = 30.0
     band: float = 0.15
     reach: float = 2.5
     front_clearance: float = 0.25
@@ -106,6 +113,8 @@ class DoorRule:
             "approach",
             "max_cross_track",
             "max_heading_deg",
+            "stay_cross_track",
+            "stay_heading_deg",
             "band",
             "reach",
             "front_clearance",
@@ -118,6 +127,10 @@ class DoorRule:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ParameterError(f"door.{name}: must be > 0, got {value}")
+        if self.stay_cross_track < self.max_cross_track or self.stay_heading_deg < self.max_heading_deg:
+            raise ParameterError(
+                "door.stay_cross_track/stay_heading_deg: must not be less than max_cross_track/max_heading_deg"
+            )
 
 
 def door_walls(

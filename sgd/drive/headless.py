@@ -50,7 +50,7 @@ from sgd.routing.places import parse_place
 from sgd.sim.devicemode import encode_reading
 from sgd.sim.faults import FaultInjector
 from sgd.sim.scenario import Position, Scenario
-from sgd.sim.simulator import GroundTruth, Reading, Simulator
+from sgd.sim.simulator import GroundTruth, Reading, Simulator, load_world
 from sgd.sim.world import World
 
 __all__ = ["Fault", "HeadlessResult", "SimMotors", "Trace", "run_headless"]
@@ -360,13 +360,17 @@ def place_scenario(
     features: Sequence[MapFeature] = (),
     geometry: Geometry | None = None,
     rule: DoorRule | None = None,
+    world: World | None = None,
 ) -> Scenario:
     """The scenario with the robot standing where the drive starts, facing along the route.
 
     ``start`` ``lat,lon`` puts it there, anything else on the route's first waypoint — or, for
     a route that leaves by a door whose way begins on the door's wall (``features``: the map's
     buildings, ``geometry``: the robot's footprint, ``rule``: the drive's door rule), in front of
-    the door where a robot at it stands (:func:`sgd.drive.doorway.door_start`). A scenario with its own ``start`` keeps it.
+    the door where a robot at it stands (:func:`sgd.drive.doorway.door_start`). In a ``world``
+    that is not the map, that is in front of the world's door: the pose moves with the door's
+    building (:meth:`sgd.sim.world.World.move_at`), and the drive, which knows the map's door
+    only, starts off by that much. A scenario with its own ``start`` keeps it.
     The autopilot is turned off (the drive drives).
     """
 
@@ -378,9 +382,9 @@ def place_scenario(
     if place is not None and place.kind == "latlon":
         lat, lon = float(place.lat or 0.0), float(place.lon or 0.0)
     elif pose is not None:
-        lat, lon = pose[0], pose[1]
+        lat, lon, heading_deg = _at_the_worlds_door(pose, route, world)
         if scenario.heading is None:
-            return dataclasses.replace(scenario, start=Position(lat=lat, lon=lon), heading=pose[2], autopilot=None)
+            return dataclasses.replace(scenario, start=Position(lat=lat, lon=lon), heading=heading_deg, autopilot=None)
     else:
         lat, lon = float(wps[0]["lat"]), float(wps[0]["lon"])
     frame = LocalFrame(lat, lon)
@@ -392,6 +396,25 @@ def place_scenario(
         k = int(far[0]) if len(far) else len(xs) - 1
         heading = (90.0 - math.degrees(math.atan2(ys[k], xs[k]))) % 360.0
     return dataclasses.replace(scenario, start=Position(lat=lat, lon=lon), heading=float(heading), autopilot=None)
+
+
+def _at_the_worlds_door(
+    pose: tuple[float, float, float], route: dict[str, Any], world: World | None
+) -> tuple[float, float, float]:
+    """The door start ``pose`` (lat, lon, compass heading in degrees) moved with the building of
+    the route's ``from.door`` in ``world`` (unchanged without a world, a door or a move)."""
+    door = (route.get("from") or {}).get("door")
+    if world is None or not door:
+        return pose
+    dx, dy = world.frame.to_xy(float(door["lat"]), float(door["lon"]))
+    move = world.move_at(float(dx), float(dy))
+    if move is None:
+        return pose
+    px, py = world.frame.to_xy(pose[0], pose[1])
+    mx, my = move.apply(np.atleast_1d(px), np.atleast_1d(py))
+    lat, lon = world.frame.to_latlon(mx, my)
+    # the compass heading turns clockwise, the building's theta counter-clockwise
+    return float(np.atleast_1d(lat)[0]), float(np.atleast_1d(lon)[0]), (pose[2] - math.degrees(move.theta)) % 360.0
 
 
 def run_headless(
@@ -454,11 +477,19 @@ def run_headless(
         raise ParameterError(f"duration: must be > 0 s, got {duration}")
     wall0 = time.perf_counter()
     if place_robot:
+        # the world first: a robot at a door stands in front of the world's door (place_scenario)
+        world = world if world is not None else load_world(scenario)
         first = routes.route(start if start is not None else _start_of(scenario, world), dest, profile=profile)
         features = landmarks if landmarks is not None else (getattr(routes, "landmarks", ()) or ())
         # with no start the drive finds it from GPS
         scenario = place_scenario(
-            scenario, first, start, features=features, geometry=robot.geometry, rule=(config or DriveConfig()).door
+            scenario,
+            first,
+            start,
+            features=features,
+            geometry=robot.geometry,
+            rule=(config or DriveConfig()).door,
+            world=world,
         )
     else:
         scenario = dataclasses.replace(scenario, autopilot=None)

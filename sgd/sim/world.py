@@ -176,15 +176,15 @@ class World:
 
     # -- queries ---------------------------------------------------------------------------
 
-    def true_point(self, x: float, y: float, *, reach: float = 0.3) -> tuple[float, float]:
-        """Where a point of the map is in this world: a point within ``reach`` m of a building's
-        mapped outline (a door, an entrance) moves with that building (:attr:`moves`); any
-        other point is where the map has it."""
+    def move_at(self, x: float, y: float, *, reach: float = 0.3) -> BuildingMove | None:
+        """How the building whose mapped outline passes within ``reach`` m of the map's point
+        (x, y) lies in this world (:attr:`moves`; the nearest such building); ``None`` where no
+        building is that near or the world is the map."""
         if not self.moves:
-            return x, y
+            return None
         # the world's outlines lie within a metre or two of the map's (MapErrorConfig)
         idx = self.seg_index.near(x, y, reach + 5.0)
-        best, where = reach, (x, y)
+        best: tuple[float, BuildingMove] | None = None
         for way_id in np.unique(self.seg_id[idx][self.seg_building[idx]]):
             move = self.moves.get(int(way_id))
             if move is None:
@@ -192,12 +192,20 @@ class World:
             s = self.seg[self.seg_id == way_id]
             x1, y1 = move.invert(s[:, 0], s[:, 1])
             x2, y2 = move.invert(s[:, 2], s[:, 3])
-            d, _ = _point_segment_distance(x, y, np.column_stack([x1, y1, x2, y2]))
-            if float(d.min()) <= best:
-                best = float(d.min())
-                px, py = move.apply(np.array([x]), np.array([y]))
-                where = (float(px[0]), float(py[0]))
-        return where
+            d = float(_point_segment_distance(x, y, np.column_stack([x1, y1, x2, y2]))[0].min())
+            if d <= reach and (best is None or d < best[0]):
+                best = (d, move)
+        return None if best is None else best[1]
+
+    def true_point(self, x: float, y: float, *, reach: float = 0.3) -> tuple[float, float]:
+        """Where a point of the map is in this world: a point within ``reach`` m of a building's
+        mapped outline (a door, an entrance) moves with that building (:meth:`move_at`); any
+        other point is where the map has it."""
+        move = self.move_at(x, y, reach=reach)
+        if move is None:
+            return x, y
+        px, py = move.apply(np.array([x]), np.array([y]))
+        return float(px[0]), float(py[0])
 
     def path_at(self, x: float, y: float, *, radius: float = 6.0) -> PathInfo:
         """The nearest walkable way within ``radius`` (else a default paved surface, flat)."""

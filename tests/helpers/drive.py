@@ -210,8 +210,11 @@ def park_run(job: tuple[str, str, str, int], *, map_errors: bool = False) -> Any
     its end as ``sgd drive`` drives it: with the map's landmarks (scan matching, and the door's
     wall for the door approach, :mod:`sgd.drive.doorway`). Start ``"README"`` is the README's drive
     (from :data:`README_START`). With ``map_errors`` the world is not the map (the scenario's
-    :class:`sgd.sim.scenario.MapErrorConfig`, its own seed, as ``sgd drive --sim`` drives);
-    without, the world is :func:`park_world`."""
+    :class:`sgd.sim.scenario.MapErrorConfig`, its own seed, as ``sgd drive --sim`` drives) and
+    a start at an address is the address, as ``sgd drive --from ADDRESS`` gives it: the
+    simulator puts the robot in front of the world's door, the drive knows the map's
+    (:func:`sgd.drive.headless.place_scenario`); without, the world is :func:`park_world` and
+    the robot starts at :func:`route_start`."""
     from sgd.drive.headless import run_headless
     from sgd.robot.params import default_robot
     from sgd.sim import Scenario
@@ -222,13 +225,19 @@ def park_run(job: tuple[str, str, str, int], *, map_errors: bool = False) -> Any
     return run_headless(
         scenario,
         VALIDATION_POINTS[b],
-        start=README_START if a == "README" else route_start(a, b),
+        start=README_START if a == "README" else _start(a, b, map_errors=map_errors),
         routes=park_routes(),
         robot=default_robot(),
         low_barriers=park_barriers(),
         world=None if map_errors else park_world(),
         landmarks=park_landmarks(),
     )
+
+
+def _start(a: str, b: str, *, map_errors: bool) -> str:
+    """Where :func:`park_run` starts the route a → b: an address itself in a world that is not the map."""
+    place = VALIDATION_POINTS[a]
+    return place if map_errors and not place[:1].isdigit() else route_start(a, b)
 
 
 def park_figures(job: tuple[str, str, str, int], res: Any) -> dict[str, Any]:
