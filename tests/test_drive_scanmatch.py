@@ -217,6 +217,31 @@ def test_no_match_is_counted_and_a_far_match_is_gated() -> None:
     assert f.rejected["scan"] == 1
 
 
+def test_the_nearest_surface_of_many_small_tiles_is_the_mapped_one(area: Path) -> None:
+    """The tiles' tables (each from its own and its neighbours' samples) and a look-up over more
+    tiles than are kept: the nearest sample found is the nearest one of all (to the raster's
+    cells), and a cache of two tiles answers as one that keeps them all."""
+    features = map_features_from_osm(read_osm(area), scan_height=0.5)
+    small = ScanMap(features, FRAME, tile=4.0, margin=1.5, cache=2)
+    kept = ScanMap(features, FRAME, tile=4.0, margin=1.5)
+    xy = np.random.default_rng(7).uniform([-45.0, -35.0], [45.0, 35.0], size=(3000, 2))
+    dist, resid, normal = small.nearest(xy)
+    assert small.rebuilds > kept.cache  # tiles left and were built again
+    for a, b in zip((dist, resid, normal), kept.nearest(xy), strict=True):
+        assert np.array_equal(a, b)
+    # the brute force: every point's distance to every sample
+    true = np.min(
+        np.hypot(xy[:, None, 0] - small.surface[None, :, 0], xy[:, None, 1] - small.surface[None, :, 1]), axis=1
+    )
+    near = true < small.margin  # the nearest sample is within the point's tile's table
+    assert near.sum() > 300
+    # the raster's cells: point and sample each within a cell of 0.1 m (2 × 0.1 × √2)
+    assert (dist[near] <= true[near] + 2 * math.sqrt(2) * small.resolution + 1e-9).all()
+    assert (dist[near] >= true[near] - 1e-9).all()
+    assert np.allclose(np.hypot(normal[near, 0], normal[near, 1]), 1.0)
+    assert (np.abs(resid[near]) <= dist[near] + 1e-9).all()
+
+
 def test_the_world_is_not_the_map(area: Path) -> None:
     osm = read_osm(area)
     world = world_from_osm(osm, frame=FRAME)

@@ -231,7 +231,17 @@ class ScanMap:
         #: (n, 2) points on the mapped surfaces, every ≤ resolution/2 m, and their unit normals
         self.surface = np.vstack(pts) if pts else np.zeros((0, 2))
         self.normals = np.vstack(normals) if normals else np.zeros((0, 2))
-        self._tiles: dict[tuple[int, int], NDArray[np.int32]] = {}
+        # the samples in order of their tile (a tile's table then looks at its own and its
+        # neighbours' samples, not at all of the map's)
+        codes = _tile_codes(np.floor(self.surface / self.tile).astype(np.int64))
+        self._by_tile = np.argsort(codes, kind="stable")
+        self._tile_codes = codes[self._by_tile]
+        #: cells per side of a tile's table (the tile and its margin on both sides)
+        self._cells = math.ceil((self.tile + 2 * self.margin) / self.resolution)
+        # the tables, one layer each of one array (a look-up of points in several tiles is then
+        # one fancy index, not a loop over tiles); the tile → layer map in order of building
+        self._slab = np.empty((0, self._cells, self._cells), dtype=np.int32)
+        self._layers: dict[tuple[int, int], int] = {}
         self.rebuilds = 0
 
     def __len__(self) -> int:
@@ -239,19 +249,23 @@ class ScanMap:
 
     def _table(self, key: tuple[int, int]) -> NDArray[np.int32]:
         """The nearest-sample table of a tile (cells of ``resolution`` from its corner − margin)."""
-        table = self._tiles.get(key)
-        if table is not None:
-            return table
-        res, m = self.resolution, self.margin
-        n = math.ceil((self.tile + 2 * m) / res)
+        res, m, n = self.resolution, self.margin, self._cells
         x0, y0 = key[0] * self.tile - m, key[1] * self.tile - m
         owner = np.full((n, n), -1, dtype=np.int32)
-        s = self.surface
-        if len(s):
+        # the samples that may lie within the margin: those of the tile and of its neighbours
+        # (in the order of the samples, so that of two in one cell the same one is kept)
+        reach = math.ceil(m / self.tile)
+        near = np.arange(-reach, reach + 1)
+        around = _tile_codes(np.column_stack([np.repeat(key[0] + near, len(near)), np.tile(key[1] + near, len(near))]))
+        lo = np.searchsorted(self._tile_codes, around, side="left")
+        hi = np.searchsorted(self._tile_codes, around, side="right")
+        mine = np.sort(np.concatenate([self._by_tile[a:b] for a, b in zip(lo, hi, strict=True)]))
+        if len(mine):
+            s = self.surface[mine]
             i = np.floor((s[:, 0] - x0) / res).astype(np.int64)
             j = np.floor((s[:, 1] - y0) / res).astype(np.int64)
             keep = np.flatnonzero((i >= 0) & (i < n) & (j >= 0) & (j < n))
-            owner[j[keep], i[keep]] = keep.astype(np.int32)
+            owner[j[keep], i[keep]] = mine[keep].astype(np.int32)
         if (owner >= 0).any():
             # lazily: importing scipy.ndimage costs 1.9 s of the drive's 4.4 s start-up import
             # (python -X importtime, shared machine); the first tile is built once driving
@@ -259,11 +273,31 @@ class ScanMap:
 
             _, (jj, ii) = ndimage.distance_transform_edt(owner < 0, return_distances=True, return_indices=True)
             owner = owner[jj, ii]
-        if len(self._tiles) >= self.cache:
-            self._tiles.pop(next(iter(self._tiles)))  # the oldest tile goes
-        self._tiles[key] = owner
-        self.rebuilds += 1
         return owner
+
+    def _layer(self, key: tuple[int, int], pinned: set[tuple[int, int]]) -> int:
+        """The layer of the slab that holds a tile's table, built if it is not kept.
+
+        With ``cache`` tiles kept, the oldest one not in ``pinned`` (the tiles of the look-up
+        under way) gives its layer up.
+        """
+        layer = self._layers.get(key)
+        if layer is not None:
+            return layer
+        table = self._table(key)
+        if len(self._layers) >= self.cache:
+            oldest = next(k for k in self._layers if k not in pinned)
+            layer = self._layers.pop(oldest)
+        else:
+            layer = len(self._layers)
+            if layer >= len(self._slab):
+                grown = np.empty((min(self.cache, max(8, 2 * len(self._slab))), *self._slab.shape[1:]), np.int32)
+                grown[: len(self._slab)] = self._slab
+                self._slab = grown
+        self._slab[layer] = table
+        self._layers[key] = layer
+        self.rebuilds += 1
+        return layer
 
     def nearest(self, xy: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """For points (n × 2): the distance to the nearest surface sample, the signed distance
@@ -274,20 +308,30 @@ class ScanMap:
         count = len(xy)
         if not len(self.surface) or not count:
             return np.full(count, math.inf), np.zeros(count), np.zeros((count, 2))
-        res, m, size = self.resolution, self.margin, self.tile
-        ti = np.floor(xy[:, 0] / size).astype(np.int64)
-        tj = np.floor(xy[:, 1] / size).astype(np.int64)
-        k = np.full(count, -1, dtype=np.int64)
-        codes = ti * 1_000_003 + tj
-        order = np.argsort(codes, kind="stable")
-        bounds = np.flatnonzero(np.diff(codes[order])) + 1
-        for group in np.split(order, bounds):
-            key = (int(ti[group[0]]), int(tj[group[0]]))
-            table = self._table(key)
-            n = table.shape[0]
-            i = np.floor((xy[group, 0] - (key[0] * size - m)) / res).astype(np.int64)
-            j = np.floor((xy[group, 1] - (key[1] * size - m)) / res).astype(np.int64)
-            k[group] = table[np.clip(j, 0, n - 1), np.clip(i, 0, n - 1)]
+        res, m, size, n = self.resolution, self.margin, self.tile, self._cells
+        tile = np.floor(xy / size).astype(np.int64)
+        # each point's cell in its own tile's table
+        cell = np.clip(np.floor((xy - (tile * size - m)) / res).astype(np.int64), 0, n - 1)
+        keys, which = _tiles_of(tile)
+        k = np.empty(count, dtype=np.int64)
+        for lo in range(0, len(keys), self.cache):
+            # at most `cache` tiles at once (all of them, but for a look-up wider than the cache)
+            hi = min(lo + self.cache, len(keys))
+            pinned: set[tuple[int, int]] = set()
+            layers = np.empty(hi - lo, dtype=np.int64)
+            for u in range(lo, hi):
+                pinned.add(keys[u])
+                layers[u - lo] = self._layer(keys[u], pinned)
+            if len(keys) <= self.cache:
+                k = self._slab[layers[which], cell[:, 1], cell[:, 0]].astype(np.int64)
+            else:
+                sel = np.flatnonzero((which >= lo) & (which < hi))
+                k[sel] = self._slab[layers[which[sel] - lo], cell[sel, 1], cell[sel, 0]]
+        if k.min() >= 0:
+            # every point has a nearest sample (a tile with no surface has none)
+            diff = xy - self.surface[k]
+            normal = self.normals[k]
+            return np.hypot(diff[:, 0], diff[:, 1]), diff[:, 0] * normal[:, 0] + diff[:, 1] * normal[:, 1], normal
         ok = k >= 0
         kk = np.where(ok, k, 0)
         diff = xy - self.surface[kk]
@@ -295,6 +339,29 @@ class ScanMap:
         dist = np.where(ok, np.hypot(diff[:, 0], diff[:, 1]), math.inf)
         resid = np.where(ok, diff[:, 0] * normal[:, 0] + diff[:, 1] * normal[:, 1], 0.0)
         return dist, resid, np.where(ok[:, None], normal, 0.0)
+
+
+def _tile_codes(tile: NDArray[np.int64]) -> NDArray[np.int64]:
+    """One integer per tile (n × 2 tile indices), ordered by the first index, then the second."""
+    return np.asarray(tile[:, 0] * 1_000_003 + tile[:, 1], dtype=np.int64)
+
+
+def _tiles_of(tile: NDArray[np.int64]) -> tuple[list[tuple[int, int]], NDArray[np.int64]]:
+    """The distinct tiles of points' tile indices (n × 2), in the order of :func:`_tile_codes`,
+    and which of them each point is in."""
+    low = tile.min(axis=0)
+    span = tile.max(axis=0) - low + 1
+    if span[0] * span[1] <= 4096:
+        # the usual case, a scan's few neighbouring tiles: a count over their bounding box
+        # (np.unique would sort the points)
+        box = (tile[:, 0] - low[0]) * span[1] + (tile[:, 1] - low[1])
+        present = np.flatnonzero(np.bincount(box, minlength=int(span[0] * span[1])))
+        index = np.empty(int(span[0] * span[1]), dtype=np.int64)
+        index[present] = np.arange(len(present))
+        keys = [(int(low[0] + c // span[1]), int(low[1] + c % span[1])) for c in present]
+        return keys, index[box]
+    _, first, which = np.unique(_tile_codes(tile), return_index=True, return_inverse=True)
+    return [(int(tile[f, 0]), int(tile[f, 1])) for f in first], which.reshape(-1)
 
 
 def _spread(
