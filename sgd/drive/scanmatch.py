@@ -242,6 +242,9 @@ class ScanMap:
         # one fancy index, not a loop over tiles); the tile → layer map in order of building
         self._slab = np.empty((0, self._cells, self._cells), dtype=np.int32)
         self._layers: dict[tuple[int, int], int] = {}
+        # the kept tiles' codes (sorted) and layers, for a look-up by np.searchsorted
+        self._kept = np.zeros(0, dtype=np.int64)
+        self._kept_layers = np.zeros(0, dtype=np.int64)
         self.rebuilds = 0
 
     def __len__(self) -> int:
@@ -297,7 +300,33 @@ class ScanMap:
         self._slab[layer] = table
         self._layers[key] = layer
         self.rebuilds += 1
+        codes = _tile_codes(np.array(list(self._layers), dtype=np.int64).reshape(-1, 2))
+        order = np.argsort(codes)
+        self._kept = codes[order]
+        self._kept_layers = np.fromiter(self._layers.values(), dtype=np.int64, count=len(self._layers))[order]
         return layer
+
+    def _layers_of(self, tile: NDArray[np.int64]) -> NDArray[np.int64] | None:
+        """The slab's layer of each point's tile (tile indices n × 2), the missing tiles built;
+        ``None`` when the points are in more tiles than are kept."""
+        codes = _tile_codes(tile)
+        for _ in range(2):
+            if len(self._kept):
+                pos = np.minimum(np.searchsorted(self._kept, codes), len(self._kept) - 1)
+                found = self._kept[pos] == codes
+                if found.all():
+                    return self._kept_layers[pos]
+            else:
+                found = np.zeros(len(codes), dtype=bool)
+            # new tiles (a few every `tile` metres driven): build them, keeping those in use
+            _, first = np.unique(codes, return_index=True)
+            if len(first) > self.cache:
+                return None
+            pinned = {(int(tile[f, 0]), int(tile[f, 1])) for f in first}
+            for f in first:
+                if not found[f]:
+                    self._layer((int(tile[f, 0]), int(tile[f, 1])), pinned)
+        raise AssertionError("the tiles just built are kept")  # pragma: no cover
 
     def nearest(self, xy: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """For points (n × 2): the distance to the nearest surface sample, the signed distance
@@ -312,21 +341,19 @@ class ScanMap:
         tile = np.floor(xy / size).astype(np.int64)
         # each point's cell in its own tile's table
         cell = np.clip(np.floor((xy - (tile * size - m)) / res).astype(np.int64), 0, n - 1)
-        keys, which = _tiles_of(tile)
-        k = np.empty(count, dtype=np.int64)
-        for lo in range(0, len(keys), self.cache):
-            # at most `cache` tiles at once (all of them, but for a look-up wider than the cache)
-            hi = min(lo + self.cache, len(keys))
-            pinned: set[tuple[int, int]] = set()
-            layers = np.empty(hi - lo, dtype=np.int64)
-            for u in range(lo, hi):
-                pinned.add(keys[u])
-                layers[u - lo] = self._layer(keys[u], pinned)
-            if len(keys) <= self.cache:
-                k = self._slab[layers[which], cell[:, 1], cell[:, 0]].astype(np.int64)
-            else:
-                sel = np.flatnonzero((which >= lo) & (which < hi))
-                k[sel] = self._slab[layers[which[sel] - lo], cell[sel, 1], cell[sel, 0]]
+        layers = self._layers_of(tile)
+        if layers is not None:
+            k = self._slab[layers, cell[:, 1], cell[:, 0]].astype(np.int64)
+        else:
+            # a look-up wider than the cache: tile by tile
+            k = np.empty(count, dtype=np.int64)
+            codes = _tile_codes(tile)
+            _, first, which = np.unique(codes, return_index=True, return_inverse=True)
+            for u, f in enumerate(first):
+                key = (int(tile[f, 0]), int(tile[f, 1]))
+                sel = np.flatnonzero(which.reshape(-1) == u)
+                layer = self._layer(key, {key})  # (before the slab is read: it may grow)
+                k[sel] = self._slab[layer, cell[sel, 1], cell[sel, 0]]
         if k.min() >= 0:
             # every point has a nearest sample (a tile with no surface has none)
             diff = xy - self.surface[k]
@@ -344,24 +371,6 @@ class ScanMap:
 def _tile_codes(tile: NDArray[np.int64]) -> NDArray[np.int64]:
     """One integer per tile (n × 2 tile indices), ordered by the first index, then the second."""
     return np.asarray(tile[:, 0] * 1_000_003 + tile[:, 1], dtype=np.int64)
-
-
-def _tiles_of(tile: NDArray[np.int64]) -> tuple[list[tuple[int, int]], NDArray[np.int64]]:
-    """The distinct tiles of points' tile indices (n × 2), in the order of :func:`_tile_codes`,
-    and which of them each point is in."""
-    low = tile.min(axis=0)
-    span = tile.max(axis=0) - low + 1
-    if span[0] * span[1] <= 4096:
-        # the usual case, a scan's few neighbouring tiles: a count over their bounding box
-        # (np.unique would sort the points)
-        box = (tile[:, 0] - low[0]) * span[1] + (tile[:, 1] - low[1])
-        present = np.flatnonzero(np.bincount(box, minlength=int(span[0] * span[1])))
-        index = np.empty(int(span[0] * span[1]), dtype=np.int64)
-        index[present] = np.arange(len(present))
-        keys = [(int(low[0] + c // span[1]), int(low[1] + c % span[1])) for c in present]
-        return keys, index[box]
-    _, first, which = np.unique(_tile_codes(tile), return_index=True, return_inverse=True)
-    return [(int(tile[f, 0]), int(tile[f, 1])) for f in first], which.reshape(-1)
 
 
 def _spread(
