@@ -242,6 +242,28 @@ def test_the_nearest_surface_of_many_small_tiles_is_the_mapped_one(area: Path) -
     assert (np.abs(resid[near]) <= dist[near] + 1e-9).all()
 
 
+def test_tables_prepared_between_matches_are_the_ones_a_match_would_build(area: Path) -> None:
+    """ScanMap.prepare builds one missing tile a call, the nearest first, until every tile
+    within reach is kept; a look-up within reach then builds nothing and answers as a map
+    that built its tiles on the way."""
+    features = map_features_from_osm(read_osm(area), scan_height=0.5)
+    ready = ScanMap(features, FRAME, tile=8.0)
+    assert ready.prepare(3.0, 2.0, reach=12.0) and ready.rebuilds == 1
+    assert (0, 0) in ready._layers  # the tile (3, 2) is in
+    while ready.prepare(3.0, 2.0, reach=12.0):
+        assert ready.rebuilds <= 16
+    built = ready.rebuilds
+    angle = np.random.default_rng(2).uniform(0.0, 2 * math.pi, 2000)
+    radius = np.sqrt(np.random.default_rng(3).uniform(0.0, 1.0, 2000)) * 12.0
+    xy = np.column_stack([3.0 + radius * np.cos(angle), 2.0 + radius * np.sin(angle)])
+    lazy = ScanMap(features, FRAME, tile=8.0)
+    for a, b in zip(ready.nearest(xy), lazy.nearest(xy), strict=True):
+        assert np.array_equal(a, b)
+    assert ready.rebuilds == built and lazy.rebuilds <= built
+    # tiles that would crowd the cache are not prepared
+    assert not ScanMap(features, FRAME, tile=8.0, cache=8).prepare(3.0, 2.0, reach=12.0)
+
+
 def test_the_world_is_not_the_map(area: Path) -> None:
     osm = read_osm(area)
     world = world_from_osm(osm, frame=FRAME)

@@ -80,7 +80,7 @@ from sgd.drive.safety import (
     UserDistanceLayer,
     Verdict,
 )
-from sgd.drive.scanmatch import MapFeature, MatchConfig, ScanMap, ScanMatcher, scan_points
+from sgd.drive.scanmatch import MATCH_RANGE, MapFeature, MatchConfig, ScanMap, ScanMatcher, scan_points
 from sgd.errors import ParameterError, SgdError
 from sgd.geo import LocalFrame
 from sgd.map.passages import MAX_GAP_M, POST_RADII, PathGap, gaps_on_path, required_width
@@ -735,14 +735,21 @@ class Drive:
             return
         scan, t_scan = self._scan
         est = self.estimate
-        if est is None or t_scan - self._matched_scan_t < self.config.scan_period:
+        if est is None:
+            return
+        g = self.robot.geometry.lidar
+        if t_scan - self._matched_scan_t < self.config.scan_period:
+            # no match in this cycle: build a table the next matches will need (a new tile
+            # comes within the lidar's reach every few metres; built in a match it would add
+            # its milliseconds to the cycle that already does most)
+            reach = MATCH_RANGE + math.hypot(g.x, g.y) + self.matcher.config.max_correction
+            self.matcher.scan_map.prepare(est.x, est.y, reach=reach)
             return
         self._matched_scan_t = t_scan
         dt = max(t_scan - est.t, 0.0)
         yaw = est.yaw + est.yaw_rate * dt
         mid = est.yaw + 0.5 * est.yaw_rate * dt
         guess = (est.x + est.v * dt * math.cos(mid), est.y + est.v * dt * math.sin(mid), yaw)
-        g = self.robot.geometry.lidar
         points = scan_points(scan, (g.x, g.y, 0.0))
         # a grid search only while the filter is not held by the map, at most once a second:
         # locked on, a refinement from the estimate is enough and its compute is bounded

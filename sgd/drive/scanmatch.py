@@ -61,6 +61,9 @@ __all__ = [
     "scan_points",
 ]
 
+#: m: the farthest echo a match uses (:func:`scan_points`).
+MATCH_RANGE = 20.0
+
 log = logging.getLogger(__name__)
 
 #: Buildings without walls at the lidar's height.
@@ -306,6 +309,37 @@ class ScanMap:
         self._kept_layers = np.fromiter(self._layers.values(), dtype=np.int64, count=len(self._layers))[order]
         return layer
 
+    def prepare(self, x: float, y: float, *, reach: float) -> bool:
+        """Build the table of one tile within ``reach`` m of (x, y) that is not kept yet, the
+        nearest first; returns whether one was built.
+
+        A match would build them when its points first fall in: called in the control cycles
+        between matches, it spreads that work (a few milliseconds a tile) over those cycles
+        instead of adding it to a match's. The tables are the same either way. Nothing is built
+        when the tiles within ``reach`` would fill more than half the cache (they would push
+        each other out).
+        """
+        size = self.tile
+        lo_i, hi_i = math.floor((x - reach) / size), math.floor((x + reach) / size)
+        lo_j, hi_j = math.floor((y - reach) / size), math.floor((y + reach) / size)
+        if (hi_i - lo_i + 1) * (hi_j - lo_j + 1) > self.cache // 2 or not len(self.surface):
+            return False
+        best: tuple[float, tuple[int, int]] | None = None
+        for i in range(lo_i, hi_i + 1):
+            for j in range(lo_j, hi_j + 1):
+                if (i, j) in self._layers:
+                    continue
+                # from (x, y) to the tile's square
+                dx = max(i * size - x, 0.0, x - (i + 1) * size)
+                dy = max(j * size - y, 0.0, y - (j + 1) * size)
+                gap = math.hypot(dx, dy)
+                if gap <= reach and (best is None or gap < best[0]):
+                    best = (gap, (i, j))
+        if best is None:
+            return False
+        self._layer(best[1], set())
+        return True
+
     def _layers_of(self, tile: NDArray[np.int64]) -> NDArray[np.int64] | None:
         """The slab's layer of each point's tile (tile indices n × 2), the missing tiles built;
         ``None`` when the points are in more tiles than are kept."""
@@ -432,7 +466,7 @@ def _surface_points(
 
 
 def scan_points(
-    scan: LidarScan, mount: tuple[float, float, float], *, min_range: float = 0.3, max_range: float = 20.0
+    scan: LidarScan, mount: tuple[float, float, float], *, min_range: float = 0.3, max_range: float = MATCH_RANGE
 ) -> NDArray[np.float64]:
     """The echoes of a TiM571 telegram as points (n × 2) in base_footprint.
 
