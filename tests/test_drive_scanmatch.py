@@ -260,8 +260,9 @@ def test_tables_prepared_between_matches_are_the_ones_a_match_would_build(area: 
     for a, b in zip(ready.nearest(xy), lazy.nearest(xy), strict=True):
         assert np.array_equal(a, b)
     assert ready.rebuilds == built and lazy.rebuilds <= built
-    # tiles that would crowd the cache are not prepared
+    # tiles that would crowd the cache are not prepared, nor any for a place that is not a number
     assert not ScanMap(features, FRAME, tile=8.0, cache=8).prepare(3.0, 2.0, reach=12.0)
+    assert not lazy.prepare(math.nan, 2.0, reach=12.0)
 
 
 def test_the_world_is_not_the_map(area: Path) -> None:

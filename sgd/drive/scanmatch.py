@@ -181,11 +181,13 @@ class ScanMap:
     ripple along a diagonal wall (which a gradient of the raster distance would have, and
     which would show as information along the wall that is not there).
 
-    Tiles of ``tile`` m are computed when a point first falls into them (a few milliseconds
-    each) and kept (at most ``cache`` of them): a robot driving on meets two or three new ones
-    every ``tile`` metres, so the cost is spread instead of a whole window at once. A tile's
-    raster reaches ``margin`` m beyond it, so the nearest sample is right for points up to that
-    far from a surface (farther ones are unmapped anyway).
+    Tiles of ``tile`` m are computed when a point first falls into them, or before, one at a
+    time, by :meth:`prepare` (a few milliseconds each, from the samples of the tile and its
+    neighbours), and kept (at most ``cache`` of them, as layers of one array: a look-up over
+    several tiles is one index): a robot driving on meets two or three new ones every ``tile``
+    metres, so the cost is spread instead of a whole window at once. A tile's raster reaches
+    ``margin`` m beyond it, so the nearest sample is right for points up to that far from a
+    surface (farther ones are unmapped anyway).
 
     Parameters
     ----------
@@ -320,6 +322,8 @@ class ScanMap:
         each other out).
         """
         size = self.tile
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(reach)):
+            return False  # no place to prepare for (what the drive does about it is not the map's)
         lo_i, hi_i = math.floor((x - reach) / size), math.floor((x + reach) / size)
         lo_j, hi_j = math.floor((y - reach) / size), math.floor((y + reach) / size)
         if (hi_i - lo_i + 1) * (hi_j - lo_j + 1) > self.cache // 2 or not len(self.surface):
@@ -403,7 +407,8 @@ class ScanMap:
 
 
 def _tile_codes(tile: NDArray[np.int64]) -> NDArray[np.int64]:
-    """One integer per tile (n × 2 tile indices), ordered by the first index, then the second."""
+    """One integer per tile (n × 2 tile indices), ordered by the first index, then the second
+    (for second indices within ±500,000: 8,000 km of 16 m tiles)."""
     return np.asarray(tile[:, 0] * 1_000_003 + tile[:, 1], dtype=np.int64)
 
 
