@@ -244,8 +244,10 @@ class ScanMap:
         #: cells per side of a tile's table (the tile and its margin on both sides)
         self._cells = math.ceil((self.tile + 2 * self.margin) / self.resolution)
         # the tables, one layer each of one array (a look-up of points in several tiles is then
-        # one fancy index, not a loop over tiles); the tile → layer map in order of building
-        self._slab = np.empty((0, self._cells, self._cells), dtype=np.int32)
+        # one fancy index, not a loop over tiles); the tile → layer map in order of building.
+        # Reserved for the whole cache at once: the system gives a layer its memory when it is
+        # first written (growing the array instead would copy it, ≈ 10 ms inside a cycle)
+        self._slab = np.empty((self.cache, self._cells, self._cells), dtype=np.int32)
         self._layers: dict[tuple[int, int], int] = {}
         # the kept tiles' codes (sorted) and layers, for a look-up by np.searchsorted
         self._kept = np.zeros(0, dtype=np.int64)
@@ -298,10 +300,6 @@ class ScanMap:
             layer = self._layers.pop(oldest)
         else:
             layer = len(self._layers)
-            if layer >= len(self._slab):
-                grown = np.empty((min(self.cache, max(8, 2 * len(self._slab))), *self._slab.shape[1:]), np.int32)
-                grown[: len(self._slab)] = self._slab
-                self._slab = grown
         self._slab[layer] = table
         self._layers[key] = layer
         self.rebuilds += 1
@@ -390,8 +388,7 @@ class ScanMap:
             for u, f in enumerate(first):
                 key = (int(tile[f, 0]), int(tile[f, 1]))
                 sel = np.flatnonzero(which.reshape(-1) == u)
-                layer = self._layer(key, {key})  # (before the slab is read: it may grow)
-                k[sel] = self._slab[layer, cell[sel, 1], cell[sel, 0]]
+                k[sel] = self._slab[self._layer(key, {key}), cell[sel, 1], cell[sel, 0]]
         if k.min() >= 0:
             # every point has a nearest sample (a tile with no surface has none)
             diff = xy - self.surface[k]
