@@ -66,6 +66,7 @@ from sgd.drive.follow import FollowCommand, FollowerConfig, PathFollower
 from sgd.drive.gnsssky import SkyConfig, SkyMask
 from sgd.drive.hazards import HazardConfig, LowBarrier, MapHazardLayer
 from sgd.drive.integrity import IntegrityConfig, LocalisationMonitor
+from sgd.drive.lidarvalues import channel_values
 from sgd.drive.measure import HAMBURG_DECLINATION_DEG, MeasurementConverter
 from sgd.drive.passage import PassageRule, centre_on_gap, lined_up
 from sgd.drive.plausibility import InputChecker, PlausibilityConfig
@@ -557,7 +558,7 @@ class Drive:
             self._scan = (msg, t)
             ch = msg.channel("DIST1") or (msg.channels16[0] if msg.channels16 else None)
             if ch is not None and ch.values:
-                values = np.asarray(ch.values, dtype=float)
+                values = channel_values(ch)
                 ranges = np.where(values > 0, (values / ch.scale + ch.offset) / 1000.0, np.nan)
                 # the device's 90° is straight ahead (SPEC §9.1)
                 bearings = (ch.start_angle + np.arange(len(values)) * ch.step) / 10000.0 - 90.0

@@ -56,6 +56,7 @@ from typing import Any
 import numpy as np
 
 from sgd.devices.messages import GpsFix, ImuSample, LaserRange, LidarScan, Message, MotorReport, TouchReading
+from sgd.drive.lidarvalues import channel_values
 from sgd.drive.safety import Verdict
 from sgd.errors import ParameterError
 from sgd.geo import geodesic_distance_m
@@ -361,7 +362,7 @@ class InputChecker:
             return "no distance channel"
         if not (_finite(ch.scale, ch.offset) and ch.scale > 0):
             return f"scale factor {ch.scale} is not a number > 0"
-        values = np.asarray(ch.values, dtype=float)
+        values = channel_values(ch)
         ranges = (values / ch.scale + ch.offset) / 1000.0
         echoes = int(
             np.count_nonzero(

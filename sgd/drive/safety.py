@@ -92,6 +92,7 @@ from sgd.devices.messages import LaserRange, LidarScan, TouchReading
 from sgd.devices.touch import THRESHOLD, HandsMonitor
 from sgd.drive.doorway import segment_distances
 from sgd.drive.echomemory import EchoMemory, EchoMemoryConfig
+from sgd.drive.lidarvalues import channel_values
 from sgd.errors import ParameterError
 from sgd.robot.params import Robot
 
@@ -416,7 +417,7 @@ class LidarLayer:
             self.step_rad = math.radians(abs(ch.step) / 10000.0) or self.step_rad
             self._geometry = key
         scale = ch.scale or 1.0
-        values = np.asarray(ch.values, dtype=float)
+        values = channel_values(ch)
         ranges = (values / scale + ch.offset) / 1000.0
         ranges[(values <= 0) | (ranges > self.config.max_range)] = 0.0
         self.update_ranges(ranges, t)

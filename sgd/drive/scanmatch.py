@@ -44,6 +44,7 @@ from numpy.typing import NDArray
 
 from sgd.data import default_area_osm
 from sgd.devices.messages import LidarScan
+from sgd.drive.lidarvalues import channel_values
 from sgd.errors import ParameterError
 from sgd.geo import LocalFrame
 from sgd.osm.io import read_osm
@@ -479,7 +480,7 @@ def scan_points(
     ch = scan.channel("DIST1") or (scan.channels16[0] if scan.channels16 else None)
     if ch is None or not ch.values:
         return np.zeros((0, 2))
-    values = np.asarray(ch.values, dtype=float)
+    values = channel_values(ch)
     ranges = (values / (ch.scale or 1.0) + ch.offset) / 1000.0
     bearing = np.radians((ch.start_angle + np.arange(len(values)) * ch.step) / 10000.0 - 90.0) + mount[2]
     keep = (values > 0) & (ranges >= min_range) & (ranges <= max_range) & np.isfinite(ranges)
