@@ -66,6 +66,7 @@ from sgd.drive.follow import FollowCommand, FollowerConfig, PathFollower
 from sgd.drive.gnsssky import SkyConfig, SkyMask
 from sgd.drive.hazards import HazardConfig, LowBarrier, MapHazardLayer
 from sgd.drive.integrity import IntegrityConfig, LocalisationMonitor
+from sgd.drive.lidarvalues import channel_values
 from sgd.drive.measure import HAMBURG_DECLINATION_DEG, MeasurementConverter
 from sgd.drive.passage import PassageRule, centre_on_gap, lined_up
 from sgd.drive.plausibility import InputChecker, PlausibilityConfig
@@ -80,7 +81,7 @@ from sgd.drive.safety import (
     UserDistanceLayer,
     Verdict,
 )
-from sgd.drive.scanmatch import MapFeature, MatchConfig, ScanMap, ScanMatcher, scan_points
+from sgd.drive.scanmatch import MATCH_RANGE, MapFeature, MatchConfig, ScanMap, ScanMatcher, scan_points
 from sgd.errors import ParameterError, SgdError
 from sgd.geo import LocalFrame
 from sgd.map.passages import MAX_GAP_M, POST_RADII, PathGap, gaps_on_path, required_width
@@ -557,7 +558,7 @@ class Drive:
             self._scan = (msg, t)
             ch = msg.channel("DIST1") or (msg.channels16[0] if msg.channels16 else None)
             if ch is not None and ch.values:
-                values = np.asarray(ch.values, dtype=float)
+                values = channel_values(ch)
                 ranges = np.where(values > 0, (values / ch.scale + ch.offset) / 1000.0, np.nan)
                 # the device's 90° is straight ahead (SPEC §9.1)
                 bearings = (ch.start_angle + np.arange(len(values)) * ch.step) / 10000.0 - 90.0
@@ -735,14 +736,21 @@ class Drive:
             return
         scan, t_scan = self._scan
         est = self.estimate
-        if est is None or t_scan - self._matched_scan_t < self.config.scan_period:
+        if est is None:
+            return
+        g = self.robot.geometry.lidar
+        if t_scan - self._matched_scan_t < self.config.scan_period:
+            # no match in this cycle: build a table the next matches will need (a new tile
+            # comes within the lidar's reach every few metres; built in a match it would add
+            # its milliseconds to the cycle that already does most)
+            reach = MATCH_RANGE + math.hypot(g.x, g.y) + self.matcher.config.max_correction
+            self.matcher.scan_map.prepare(est.x, est.y, reach=reach)
             return
         self._matched_scan_t = t_scan
         dt = max(t_scan - est.t, 0.0)
         yaw = est.yaw + est.yaw_rate * dt
         mid = est.yaw + 0.5 * est.yaw_rate * dt
         guess = (est.x + est.v * dt * math.cos(mid), est.y + est.v * dt * math.sin(mid), yaw)
-        g = self.robot.geometry.lidar
         points = scan_points(scan, (g.x, g.y, 0.0))
         # a grid search only while the filter is not held by the map, at most once a second:
         # locked on, a refinement from the estimate is enough and its compute is bounded

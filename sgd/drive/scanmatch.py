@@ -44,6 +44,7 @@ from numpy.typing import NDArray
 
 from sgd.data import default_area_osm
 from sgd.devices.messages import LidarScan
+from sgd.drive.lidarvalues import channel_values
 from sgd.errors import ParameterError
 from sgd.geo import LocalFrame
 from sgd.osm.io import read_osm
@@ -60,6 +61,9 @@ __all__ = [
     "map_features_from_osm",
     "scan_points",
 ]
+
+#: m: the farthest echo a match uses (:func:`scan_points`).
+MATCH_RANGE = 20.0
 
 log = logging.getLogger(__name__)
 
@@ -178,11 +182,13 @@ class ScanMap:
     ripple along a diagonal wall (which a gradient of the raster distance would have, and
     which would show as information along the wall that is not there).
 
-    Tiles of ``tile`` m are computed when a point first falls into them (a few milliseconds
-    each) and kept (at most ``cache`` of them): a robot driving on meets two or three new ones
-    every ``tile`` metres, so the cost is spread instead of a whole window at once. A tile's
-    raster reaches ``margin`` m beyond it, so the nearest sample is right for points up to that
-    far from a surface (farther ones are unmapped anyway).
+    Tiles of ``tile`` m are computed when a point first falls into them, or before, one at a
+    time, by :meth:`prepare` (a few milliseconds each, from the samples of the tile and its
+    neighbours), and kept (at most ``cache`` of them, as layers of one array: a look-up over
+    several tiles is one index): a robot driving on meets two or three new ones every ``tile``
+    metres, so the cost is spread instead of a whole window at once. A tile's raster reaches
+    ``margin`` m beyond it, so the nearest sample is right for points up to that far from a
+    surface (farther ones are unmapped anyway).
 
     Parameters
     ----------
@@ -231,7 +237,22 @@ class ScanMap:
         #: (n, 2) points on the mapped surfaces, every ≤ resolution/2 m, and their unit normals
         self.surface = np.vstack(pts) if pts else np.zeros((0, 2))
         self.normals = np.vstack(normals) if normals else np.zeros((0, 2))
-        self._tiles: dict[tuple[int, int], NDArray[np.int32]] = {}
+        # the samples in order of their tile (a tile's table then looks at its own and its
+        # neighbours' samples, not at all of the map's)
+        codes = _tile_codes(np.floor(self.surface / self.tile).astype(np.int64))
+        self._by_tile = np.argsort(codes, kind="stable")
+        self._tile_codes = codes[self._by_tile]
+        #: cells per side of a tile's table (the tile and its margin on both sides)
+        self._cells = math.ceil((self.tile + 2 * self.margin) / self.resolution)
+        # the tables, one layer each of one array (a look-up of points in several tiles is then
+        # one fancy index, not a loop over tiles); the tile → layer map in order of building.
+        # Reserved for the whole cache at once: the system gives a layer its memory when it is
+        # first written (growing the array instead would copy it, ≈ 10 ms inside a cycle)
+        self._slab = np.empty((self.cache, self._cells, self._cells), dtype=np.int32)
+        self._layers: dict[tuple[int, int], int] = {}
+        # the kept tiles' codes (sorted) and layers, for a look-up by np.searchsorted
+        self._kept = np.zeros(0, dtype=np.int64)
+        self._kept_layers = np.zeros(0, dtype=np.int64)
         self.rebuilds = 0
 
     def __len__(self) -> int:
@@ -239,19 +260,23 @@ class ScanMap:
 
     def _table(self, key: tuple[int, int]) -> NDArray[np.int32]:
         """The nearest-sample table of a tile (cells of ``resolution`` from its corner − margin)."""
-        table = self._tiles.get(key)
-        if table is not None:
-            return table
-        res, m = self.resolution, self.margin
-        n = math.ceil((self.tile + 2 * m) / res)
+        res, m, n = self.resolution, self.margin, self._cells
         x0, y0 = key[0] * self.tile - m, key[1] * self.tile - m
         owner = np.full((n, n), -1, dtype=np.int32)
-        s = self.surface
-        if len(s):
+        # the samples that may lie within the margin: those of the tile and of its neighbours
+        # (in the order of the samples, so that of two in one cell the same one is kept)
+        reach = math.ceil(m / self.tile)
+        near = np.arange(-reach, reach + 1)
+        around = _tile_codes(np.column_stack([np.repeat(key[0] + near, len(near)), np.tile(key[1] + near, len(near))]))
+        lo = np.searchsorted(self._tile_codes, around, side="left")
+        hi = np.searchsorted(self._tile_codes, around, side="right")
+        mine = np.sort(np.concatenate([self._by_tile[a:b] for a, b in zip(lo, hi, strict=True)]))
+        if len(mine):
+            s = self.surface[mine]
             i = np.floor((s[:, 0] - x0) / res).astype(np.int64)
             j = np.floor((s[:, 1] - y0) / res).astype(np.int64)
             keep = np.flatnonzero((i >= 0) & (i < n) & (j >= 0) & (j < n))
-            owner[j[keep], i[keep]] = keep.astype(np.int32)
+            owner[j[keep], i[keep]] = mine[keep].astype(np.int32)
         if (owner >= 0).any():
             # lazily: importing scipy.ndimage costs 1.9 s of the drive's 4.4 s start-up import
             # (python -X importtime, shared machine); the first tile is built once driving
@@ -259,11 +284,86 @@ class ScanMap:
 
             _, (jj, ii) = ndimage.distance_transform_edt(owner < 0, return_distances=True, return_indices=True)
             owner = owner[jj, ii]
-        if len(self._tiles) >= self.cache:
-            self._tiles.pop(next(iter(self._tiles)))  # the oldest tile goes
-        self._tiles[key] = owner
-        self.rebuilds += 1
         return owner
+
+    def _layer(self, key: tuple[int, int], pinned: set[tuple[int, int]]) -> int:
+        """The layer of the slab that holds a tile's table, built if it is not kept.
+
+        With ``cache`` tiles kept, the oldest one not in ``pinned`` (the tiles of the look-up
+        under way) gives its layer up.
+        """
+        layer = self._layers.get(key)
+        if layer is not None:
+            return layer
+        table = self._table(key)
+        if len(self._layers) >= self.cache:
+            oldest = next(k for k in self._layers if k not in pinned)
+            layer = self._layers.pop(oldest)
+        else:
+            layer = len(self._layers)
+        self._slab[layer] = table
+        self._layers[key] = layer
+        self.rebuilds += 1
+        codes = _tile_codes(np.array(list(self._layers), dtype=np.int64).reshape(-1, 2))
+        order = np.argsort(codes)
+        self._kept = codes[order]
+        self._kept_layers = np.fromiter(self._layers.values(), dtype=np.int64, count=len(self._layers))[order]
+        return layer
+
+    def prepare(self, x: float, y: float, *, reach: float) -> bool:
+        """Build the table of one tile within ``reach`` m of (x, y) that is not kept yet, the
+        nearest first; returns whether one was built.
+
+        A match would build them when its points first fall in: called in the control cycles
+        between matches, it spreads that work (a few milliseconds a tile) over those cycles
+        instead of adding it to a match's. The tables are the same either way. Nothing is built
+        when the tiles within ``reach`` would fill more than half the cache (they would push
+        each other out).
+        """
+        size = self.tile
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(reach)):
+            return False  # no place to prepare for (what the drive does about it is not the map's)
+        lo_i, hi_i = math.floor((x - reach) / size), math.floor((x + reach) / size)
+        lo_j, hi_j = math.floor((y - reach) / size), math.floor((y + reach) / size)
+        if (hi_i - lo_i + 1) * (hi_j - lo_j + 1) > self.cache // 2 or not len(self.surface):
+            return False
+        best: tuple[float, tuple[int, int]] | None = None
+        for i in range(lo_i, hi_i + 1):
+            for j in range(lo_j, hi_j + 1):
+                if (i, j) in self._layers:
+                    continue
+                # from (x, y) to the tile's square
+                dx = max(i * size - x, 0.0, x - (i + 1) * size)
+                dy = max(j * size - y, 0.0, y - (j + 1) * size)
+                gap = math.hypot(dx, dy)
+                if gap <= reach and (best is None or gap < best[0]):
+                    best = (gap, (i, j))
+        if best is None:
+            return False
+        self._layer(best[1], set())
+        return True
+
+    def _layers_of(self, tile: NDArray[np.int64]) -> NDArray[np.int64] | None:
+        """The slab's layer of each point's tile (tile indices n × 2), the missing tiles built;
+        ``None`` when the points are in more tiles than are kept."""
+        codes = _tile_codes(tile)
+        for _ in range(2):
+            if len(self._kept):
+                pos = np.minimum(np.searchsorted(self._kept, codes), len(self._kept) - 1)
+                found = self._kept[pos] == codes
+                if found.all():
+                    return self._kept_layers[pos]
+            else:
+                found = np.zeros(len(codes), dtype=bool)
+            # new tiles (a few every `tile` metres driven): build them, keeping those in use
+            _, first = np.unique(codes, return_index=True)
+            if len(first) > self.cache:
+                return None
+            pinned = {(int(tile[f, 0]), int(tile[f, 1])) for f in first}
+            for f in first:
+                if not found[f]:
+                    self._layer((int(tile[f, 0]), int(tile[f, 1])), pinned)
+        raise AssertionError("the tiles just built are kept")  # pragma: no cover
 
     def nearest(self, xy: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """For points (n × 2): the distance to the nearest surface sample, the signed distance
@@ -274,20 +374,27 @@ class ScanMap:
         count = len(xy)
         if not len(self.surface) or not count:
             return np.full(count, math.inf), np.zeros(count), np.zeros((count, 2))
-        res, m, size = self.resolution, self.margin, self.tile
-        ti = np.floor(xy[:, 0] / size).astype(np.int64)
-        tj = np.floor(xy[:, 1] / size).astype(np.int64)
-        k = np.full(count, -1, dtype=np.int64)
-        codes = ti * 1_000_003 + tj
-        order = np.argsort(codes, kind="stable")
-        bounds = np.flatnonzero(np.diff(codes[order])) + 1
-        for group in np.split(order, bounds):
-            key = (int(ti[group[0]]), int(tj[group[0]]))
-            table = self._table(key)
-            n = table.shape[0]
-            i = np.floor((xy[group, 0] - (key[0] * size - m)) / res).astype(np.int64)
-            j = np.floor((xy[group, 1] - (key[1] * size - m)) / res).astype(np.int64)
-            k[group] = table[np.clip(j, 0, n - 1), np.clip(i, 0, n - 1)]
+        res, m, size, n = self.resolution, self.margin, self.tile, self._cells
+        tile = np.floor(xy / size).astype(np.int64)
+        # each point's cell in its own tile's table
+        cell = np.clip(np.floor((xy - (tile * size - m)) / res).astype(np.int64), 0, n - 1)
+        layers = self._layers_of(tile)
+        if layers is not None:
+            k = self._slab[layers, cell[:, 1], cell[:, 0]].astype(np.int64)
+        else:
+            # a look-up wider than the cache: tile by tile
+            k = np.empty(count, dtype=np.int64)
+            codes = _tile_codes(tile)
+            _, first, which = np.unique(codes, return_index=True, return_inverse=True)
+            for u, f in enumerate(first):
+                key = (int(tile[f, 0]), int(tile[f, 1]))
+                sel = np.flatnonzero(which.reshape(-1) == u)
+                k[sel] = self._slab[self._layer(key, {key}), cell[sel, 1], cell[sel, 0]]
+        if k.min() >= 0:
+            # every point has a nearest sample (a tile with no surface has none)
+            diff = xy - self.surface[k]
+            normal = self.normals[k]
+            return np.hypot(diff[:, 0], diff[:, 1]), diff[:, 0] * normal[:, 0] + diff[:, 1] * normal[:, 1], normal
         ok = k >= 0
         kk = np.where(ok, k, 0)
         diff = xy - self.surface[kk]
@@ -295,6 +402,12 @@ class ScanMap:
         dist = np.where(ok, np.hypot(diff[:, 0], diff[:, 1]), math.inf)
         resid = np.where(ok, diff[:, 0] * normal[:, 0] + diff[:, 1] * normal[:, 1], 0.0)
         return dist, resid, np.where(ok[:, None], normal, 0.0)
+
+
+def _tile_codes(tile: NDArray[np.int64]) -> NDArray[np.int64]:
+    """One integer per tile (n × 2 tile indices), ordered by the first index, then the second
+    (for second indices within ±500,000: 8,000 km of 16 m tiles)."""
+    return np.asarray(tile[:, 0] * 1_000_003 + tile[:, 1], dtype=np.int64)
 
 
 def _spread(
@@ -356,7 +469,7 @@ def _surface_points(
 
 
 def scan_points(
-    scan: LidarScan, mount: tuple[float, float, float], *, min_range: float = 0.3, max_range: float = 20.0
+    scan: LidarScan, mount: tuple[float, float, float], *, min_range: float = 0.3, max_range: float = MATCH_RANGE
 ) -> NDArray[np.float64]:
     """The echoes of a TiM571 telegram as points (n × 2) in base_footprint.
 
@@ -367,7 +480,7 @@ def scan_points(
     ch = scan.channel("DIST1") or (scan.channels16[0] if scan.channels16 else None)
     if ch is None or not ch.values:
         return np.zeros((0, 2))
-    values = np.asarray(ch.values, dtype=float)
+    values = channel_values(ch)
     ranges = (values / (ch.scale or 1.0) + ch.offset) / 1000.0
     bearing = np.radians((ch.start_angle + np.arange(len(values)) * ch.step) / 10000.0 - 90.0) + mount[2]
     keep = (values > 0) & (ranges >= min_range) & (ranges <= max_range) & np.isfinite(ranges)
