@@ -161,3 +161,17 @@ def test_a_robot_at_a_door_stands_in_front_of_the_worlds_door() -> None:
 
     assert clearance(wx, wy, in_world.heading) >= DoorRule().start_clearance - 0.05
     assert clearance(mx, my, on_map.heading) < DoorRule().start_clearance - 0.05
+
+
+def test_the_approach_holds_on_wider_than_it_begins() -> None:
+    import pytest
+
+    from sgd.drive.doorway import DoorRule
+    from sgd.errors import ParameterError
+
+    rule = DoorRule()
+    assert rule.stay_cross_track > rule.max_cross_track and rule.stay_heading_deg > rule.max_heading_deg
+    with pytest.raises(ParameterError, match="stay_cross_track"):
+        DoorRule(stay_cross_track=0.2)
+    with pytest.raises(ParameterError, match="search"):
+        DoorRule(search=float("nan"))
