@@ -175,3 +175,39 @@ def test_the_approach_holds_on_wider_than_it_begins() -> None:
         DoorRule(stay_cross_track=0.2)
     with pytest.raises(ParameterError, match="search"):
         DoorRule(search=float("nan"))
+
+
+def test_a_door_beside_the_end_of_a_way_gets_the_last_metres_to_it() -> None:
+    """A way along a facade, 2.2 m from it, ends beside the door (a route re-planned round an
+    obstacle ends there): a last leg leads to the door, ending where the footprint's front keeps
+    the goal clearance from it::
+
+        wall  ===========D=========== y = 0 (the building below)
+                         ^ leg
+        way   -----------> end        y = 2.2
+    """
+    from sgd.drive.doorway import DoorRule, footprint_distance, step_to_door
+
+    geometry = default_robot().geometry
+    rule = DoorRule()
+    wall = np.array([[-10.0, 0.0, 10.0, 0.0]])
+    path = np.array([[-8.0, 2.2], [0.0, 2.2]])
+    out = step_to_door(path, (0.0, 0.0), wall, geometry, clearance=rule.goal_clearance)
+    front = geometry.length - geometry.rear_overhang
+    assert len(out) == 3 and np.allclose(out[-1], [0.0, front + rule.goal_clearance])
+    # facing the door there, the footprint's front is the clearance from it
+    end_yaw = -math.pi / 2
+    assert math.isclose(
+        float(footprint_distance(out[-1, 0], out[-1, 1], end_yaw, geometry, np.array([[0.0, 0.0]]))[0]),
+        rule.goal_clearance,
+        abs_tol=1e-9,
+    )
+    # a door already beside the footprint (0.9 m or less): the path stays
+    near = np.array([[-8.0, 1.1], [0.0, 1.1]])
+    assert step_to_door(near, (0.0, 0.0), wall, geometry, clearance=rule.goal_clearance) is near
+    # a door too far from the end (more than 3 m of leg): the path stays
+    far = np.array([[-8.0, 5.0], [0.0, 5.0]])
+    assert step_to_door(far, (0.0, 0.0), wall, geometry, clearance=rule.goal_clearance) is far
+    # another wall across the leg (a fence between the way and the door): the path stays
+    fence = np.array([[-3.0, 1.4, 3.0, 1.4]])
+    assert step_to_door(path, (0.0, 0.0), wall, geometry, clearance=rule.goal_clearance, others=fence) is path

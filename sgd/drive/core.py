@@ -59,6 +59,7 @@ from sgd.drive.doorway import (
     door_xy,
     footprint_distance,
     leave_door,
+    step_to_door,
     trim_to_door,
 )
 from sgd.drive.ekf import Estimate, FilterConfig, Localizer, PoseMeasurement
@@ -1194,6 +1195,8 @@ class Drive:
                 max_angle_deg=rule.aim_max_deg,
                 others=others,
             )
+            # a door beside the path's end, farther than the footprint's reach: the last metres to it
+            path = step_to_door(path, goal_xy, walls, self.robot.geometry, clearance=rule.goal_clearance, others=others)
             path = trim_to_door(path, walls, self.robot.geometry, clearance=rule.goal_clearance)
         # the gaps between mapped posts on the way: through the wide enough ones on their centre line
         # only posts at a gap the planner knows (the route's "gaps"): two bollards beside the way

@@ -48,6 +48,7 @@ __all__ = [
     "leave_door",
     "seen_walls",
     "segment_distances",
+    "step_to_door",
     "trim_to_door",
 ]
 
@@ -423,6 +424,74 @@ def aim_at_door(
                 return path
     k = int(np.searchsorted(cum, total - lead, side="right"))
     return np.vstack([path[:k], start[None, :], goal[None, :]])
+
+
+def step_to_door(
+    path: NDArray[np.float64],
+    door: tuple[float, float],
+    walls: NDArray[np.float64],
+    geometry: Geometry,
+    *,
+    clearance: float,
+    beside: float = 0.9,
+    reach: float = 3.0,
+    others: NDArray[np.float64] | None = None,
+    side_clearance: float = 0.3,
+) -> NDArray[np.float64]:
+    """The path (n × 2) with a last leg from its end to the door, where the door lies beside the
+    end, farther than ``beside`` m from the footprint; unchanged otherwise.
+
+    A route ends on the way in front of the door (:mod:`sgd.routing.router`), which can be the
+    way's point nearest the door on the door's side: a route re-planned round an obstacle ends
+    where its way passes the door — 2.2 m from Berliner Tor 21's facade door, with the door
+    beside the robot. A guide dog leads its user the last metres to the door; so does this leg:
+    from the path's end straight to the point on the door's normal where the footprint's front
+    keeps ``clearance`` m from it (the lidar stops the robot there, :class:`DoorRule`), the
+    robot turning on the spot at the path's end.
+
+    Only when the door's wall faces the path's end (the end lies outside the building on the
+    door's normal side), the leg is at most ``reach`` m long, and the footprint along the leg,
+    facing along it, keeps ``side_clearance`` m from ``others`` (the other walls near the door,
+    rows x1, y1, x2, y2) and from the door's walls until its last metre (where
+    :func:`trim_to_door` takes over).
+    """
+    if len(walls) == 0 or len(path) < 2:
+        return path
+    end = path[-1]
+    last = path[-1] - path[-2]
+    yaw = math.atan2(float(last[1]), float(last[0]))
+    dx, dy = door
+    if float(footprint_distance(float(end[0]), float(end[1]), yaw, geometry, np.array([[dx, dy]]))[0]) <= beside:
+        return path
+    near = int(np.argmin([_point_segment(dx, dy, tuple(w)) for w in walls]))  # type: ignore[arg-type]
+    x1, y1, x2, y2 = (float(v) for v in walls[near])
+    tx, ty = x2 - x1, y2 - y1
+    norm = math.hypot(tx, ty)
+    if norm <= 1e-6:
+        return path
+    nx, ny = -ty / norm, tx / norm
+    if (end[0] - dx) * nx + (end[1] - dy) * ny < 0:
+        nx, ny = -nx, -ny  # the normal out of the building, to the side of the path's end
+    if (end[0] - dx) * nx + (end[1] - dy) * ny <= 0.0:
+        return path
+    front = geometry.length - geometry.rear_overhang
+    goal = np.array([dx + nx * (front + clearance), dy + ny * (front + clearance)])
+    hx, hy = goal[0] - end[0], goal[1] - end[1]
+    h = math.hypot(hx, hy)
+    if h <= 0.2 or h > reach:
+        return path
+    leg_yaw = math.atan2(hy, hx)
+    door_walls_pts = sample_segments(walls, step=0.05)
+    other_pts = sample_segments(others, step=0.05) if others is not None and len(others) else np.zeros((0, 2))
+    for d in np.arange(0.0, h + 1e-9, 0.1):
+        p = end + (d / h) * np.array([hx, hy])
+        pts = other_pts if d > h - 1.0 else np.vstack([other_pts, door_walls_pts])
+        if (
+            len(pts)
+            and float(footprint_distance(float(p[0]), float(p[1]), leg_yaw, geometry, pts).min()) < side_clearance
+        ):
+            return path
+    return np.vstack([path, goal[None, :]])
 
 
 def door_xy(door: Mapping[str, Any], frame: LocalFrame) -> tuple[float, float]:

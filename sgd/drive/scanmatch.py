@@ -254,6 +254,10 @@ class ScanMap:
         self._kept = np.zeros(0, dtype=np.int64)
         self._kept_layers = np.zeros(0, dtype=np.int64)
         self.rebuilds = 0
+        if len(self.surface):
+            # scipy.ndimage (1.9 s to import on a shared machine) now, before the drive starts:
+            # imported by the first tile's table it made one control cycle that long
+            from scipy import ndimage  # noqa: F401
 
     def __len__(self) -> int:
         return len(self.features)
@@ -278,8 +282,8 @@ class ScanMap:
             keep = np.flatnonzero((i >= 0) & (i < n) & (j >= 0) & (j < n))
             owner[j[keep], i[keep]] = mine[keep].astype(np.int32)
         if (owner >= 0).any():
-            # lazily: importing scipy.ndimage costs 1.9 s of the drive's 4.4 s start-up import
-            # (python -X importtime, shared machine); the first tile is built once driving
+            # imported by __init__ already (not at the module's import: 1.9 s that commands
+            # without scan matching need not pay; python -X importtime, shared machine)
             from scipy import ndimage
 
             _, (jj, ii) = ndimage.distance_transform_edt(owner < 0, return_distances=True, return_indices=True)
