@@ -398,6 +398,13 @@ def place_scenario(
     return dataclasses.replace(scenario, start=Position(lat=lat, lon=lon), heading=float(heading), autopilot=None)
 
 
+def _time_allowed(drive: Drive, *, since: float) -> float:
+    """Simulated seconds a headless run allows the drive's current route from ``since``: twice
+    its walking time plus a minute."""
+    walk = float((drive.route or {}).get("duration_s") or 600.0) if drive.route else 600.0
+    return since + 2.0 * walk + 60.0
+
+
 def _at_the_worlds_door(
     pose: tuple[float, float, float], route: dict[str, Any], world: World | None
 ) -> tuple[float, float, float]:
@@ -454,7 +461,9 @@ def run_headless(
     low_barriers
         The map's barriers lower than the lidar's scan plane (:func:`sgd.drive.run.load_map_hazards`).
     duration
-        Simulated seconds at most (default: twice the route's walking time plus a minute).
+        Simulated seconds at most (default: twice the route's walking time plus a minute, counted
+        again from each re-plan with the new route's walking time: a detour round a blocked way
+        is driving, not a drive that hangs).
     faults
         Devices failing on the way.
     recorder
@@ -524,9 +533,10 @@ def run_headless(
     drive_box.append(drive)
     codecs: dict[str, Codec] = {"gps": NmeaCodec()}
 
+    replan_limits = duration is None
     if duration is None:
-        walk = float((drive.route or {}).get("duration_s") or 600.0) if drive.route else 600.0
-        duration = 2.0 * walk + 60.0
+        duration = _time_allowed(drive, since=0.0)
+    routes_seen = len(drive.routes_taken)
     period = 1.0 / cfg.control_rate
     trace = Trace()
     dead: dict[str, Fault] = {}
@@ -538,6 +548,9 @@ def run_headless(
     phase_locked = False
     try:
         while sim.time < duration and not drive.finished:
+            if replan_limits and len(drive.routes_taken) != routes_seen:
+                routes_seen = len(drive.routes_taken)
+                duration = max(duration, _time_allowed(drive, since=sim.time))
             while pending_faults and pending_faults[0].at <= t_tick:
                 fault = pending_faults.pop(0)
                 dead[fault.device] = fault
