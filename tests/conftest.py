@@ -23,6 +23,35 @@ DATA = Path(__file__).resolve().parent / "data"
 PARK_OSM = EXAMPLES / "lohmuehlenpark.osm"
 
 
+# -- the order the files are handed to the workers in (pytest -n 2 --dist loadfile) --------------
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """pytest-xdist's ``--dist loadfile`` hands out the files by their number of tests, most first
+    (its ``--loadscope-reorder``, on by default): the simulator's drives are files of few, long
+    tests, so they came last, and one worker drove them while the other had finished. The order
+    of :func:`pytest_collection_modifyitems` is kept instead (a no-op without xdist)."""
+    if hasattr(config.option, "loadscopereorder"):
+        config.option.loadscopereorder = False
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The files holding a test marked ``slow`` first, those of fewest tests first (their time is
+    mostly their slow tests': the simulator's drives), then the others, most tests first (xdist's
+    own order); a file's tests keep their order. The longest work starts first, so that the
+    workers end together (longest processing time first)."""
+    slow = {item.path for item in items if item.get_closest_marker("slow") is not None}
+    count: dict[Path, int] = {}
+    for item in items:
+        count[item.path] = count.get(item.path, 0) + 1
+
+    def rank(item: pytest.Item) -> tuple[bool, int]:
+        many = count[item.path]
+        return (False, many) if item.path in slow else (True, -many)
+
+    items.sort(key=rank)  # stable: files of as many tests keep their order, a file's tests theirs
+
+
 @pytest.fixture(scope="session")
 def park_osm() -> Path:
     """The real OSM extract of the test area (examples/lohmuehlenpark.osm)."""

@@ -120,6 +120,7 @@ def test_paris_routes_are_direct(paris: tuple[OsmData, MeshResult]) -> None:
     assert city.street_network_ratio_p50(augmented, result, pairs) < 1.3
 
 
+@pytest.mark.slow
 def test_paris_no_route_crosses_a_road_except_at_a_crossing_or_junction(paris: tuple[OsmData, MeshResult]) -> None:
     augmented, result = paris
     audit = city.find_bad_road_crossings(augmented, result, city.sample_address_pairs(result), profile=_steps_ok())
@@ -127,6 +128,7 @@ def test_paris_no_route_crosses_a_road_except_at_a_crossing_or_junction(paris: t
     assert audit.bad == ()
 
 
+@pytest.mark.slow
 def test_paris_blind_profile_prefers_signals_with_sound_and_tactile_paving(
     paris: tuple[OsmData, MeshResult],
 ) -> None:

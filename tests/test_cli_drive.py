@@ -53,6 +53,7 @@ def test_localize_only_ends_where_robot_localization_does(run_sgd, jackal: Path,
     assert not (tmp_path / "track.geojson").exists()
 
 
+@pytest.mark.slow
 def test_bad_invocations_are_one_line_errors(run_sgd, tmp_path: Path) -> None:
     cases = [
         (("drive", "--from", "53.55,10.02"), "sgd: error: --to: the destination is needed (an address or lat,lon)\n"),
@@ -91,6 +92,7 @@ def _lane_files(tmp_path: Path, **scenario: object) -> tuple[Path, Path]:
     return area, path
 
 
+@pytest.mark.slow
 def test_a_fast_simulated_drive_prints_its_summary_and_logs(run_sgd, tmp_path: Path) -> None:
     area, scenario = _lane_files(tmp_path)
     start = "{:.7f},{:.7f}".format(*kit.ll(*kit.LANE_START))
@@ -125,6 +127,7 @@ def test_a_route_the_battery_cannot_keep_20_percent_on_is_refused(run_sgd, tmp_p
     assert result.stdout == b""
 
 
+@pytest.mark.slow
 def test_example_drive_script(tmp_path: Path, shell) -> None:
     """examples/drive.sh as a user runs it (a short destination: the first 44 m of the route to Stiftstraße 69)."""
     script = Path(__file__).parents[1] / "examples" / "drive.sh"

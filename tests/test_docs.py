@@ -126,6 +126,7 @@ def _pages_with_examples() -> list[Path]:
     return [page for page in _pages() if any(e.skip_reason is None for e in collect_examples(page))]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("page", _pages_with_examples(), ids=lambda p: str(p.relative_to(ROOT)))
 def test_the_examples_of_a_page_run(page: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     runnable = [e for e in collect_examples(page) if e.skip_reason is None]
@@ -167,6 +168,7 @@ def test_the_example_paths_of_the_docs_exist() -> None:
     assert not missing, "\n".join(missing)
 
 
+@pytest.mark.slow
 def test_the_site_builds_strict(tmp_path: Path) -> None:
     """``mkdocs build --strict``: no broken link, no page outside the nav, no docstring griffe rejects."""
     try:

@@ -14,7 +14,9 @@ view, which the echo memory (sgd.drive.echomemory) keeps it off — about 50 s o
 
 The drive to the door at the outline's inner corner is driven once per test process
 (:func:`_door_drive`, seeded, so the same every time): the door test checks it, and the
-blind-lidar test takes from it the moment the door approach begins.
+blind-lidar test takes from it the moment the door approach begins (its own drive, with the
+fault, ends 40 s after it: the robot standing blind in front of the door is simulated no longer
+than the drive's longest wait twice over).
 """
 
 from __future__ import annotations
@@ -25,7 +27,8 @@ from functools import cache
 
 import pytest
 
-from sgd.drive.headless import HeadlessResult, run_headless
+from sgd.drive.core import DriveConfig
+from sgd.drive.headless import STILL_SPEED, HeadlessResult, run_headless
 from sgd.drive.scanmatch import load_map_features
 from sgd.drive.summary import drive_summary
 from sgd.robot.params import default_robot
@@ -55,9 +58,15 @@ class DoorDrive:
 
 
 def _park_drive_to_bt21(
-    scenario: Scenario, start: str, *, landmarks: bool, on_cycle: Callable[..., None] | None = None
+    scenario: Scenario,
+    start: str,
+    *,
+    landmarks: bool,
+    on_cycle: Callable[..., None] | None = None,
+    duration: float | None = None,
 ) -> HeadlessResult:
-    """``scenario`` driven from ``start`` to Berliner Tor 21 on the park, as ``sgd drive --sim`` does."""
+    """``scenario`` driven from ``start`` to Berliner Tor 21 on the park, as ``sgd drive --sim`` does
+    (for ``duration`` simulated seconds at most; default the drive's own limit)."""
     return run_headless(
         scenario,
         "Berliner Tor 21",
@@ -68,6 +77,7 @@ def _park_drive_to_bt21(
         world=kit.park_world(),
         landmarks=_landmarks() if landmarks else [],
         on_cycle=on_cycle,
+        duration=duration,
     )
 
 
@@ -88,6 +98,7 @@ def _door_drive(start: str, landmarks: bool) -> DoorDrive:
     return DoorDrive(res, tuple(echoes), approach[0] if approach else None)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("start", "corner", "landmarks", "door_max", "clear"),
     [
@@ -132,19 +143,34 @@ def test_the_readme_drive_arrives_within_a_metre_of_the_door(
         assert max(echoes) > 0
 
 
+@pytest.mark.slow
 def test_a_blind_lidar_in_the_door_approach_stops_the_wheels() -> None:
     """The door approach lets echoes on the door's wall come to 0.25 m: a lidar that goes blind
-    while it is on must still stop the robot (level 4 outranks it), within 0.5 m of travel."""
+    while it is on must still stop the robot (level 4 outranks it), within 0.5 m of travel, and
+    keep it stopped. The run ends twice the drive's longest wait after the fault (its re-plan
+    after a block, level 3's hold, the sensors' start-up), not at the route's own limit: the
+    drive's 20 minutes standing blind in front of the door were 95 % of this test's time."""
     start = CORNER_START
     plain = _door_drive(start, True)  # the fault-free drive (the door test's, driven once)
     assert plain.result.state == "arrived" and plain.approach_at is not None, "the approach never began"
     at = plain.approach_at + 0.5
+    waits = DriveConfig()
+    end = at + 2.0 * max(waits.block_time, waits.hazard_wait, waits.start_timeout)
     res = _park_drive_to_bt21(
-        Scenario(seed=1, gnss=GnssConfig(model="rtk"), faults=(FaultSpec(at, "lidar", "blind"),)), start, landmarks=True
+        Scenario(seed=1, gnss=GnssConfig(model="rtk"), faults=(FaultSpec(at, "lidar", "blind"),)),
+        start,
+        landmarks=True,
+        duration=end,
     )
     fig = res.fault_figures()[0]
     assert fig["applied_at"] is not None and res.drive.checker.events, fig
     assert fig["stopped_after_s"] is not None and fig["moved_after_m"] <= 0.5, fig
+    # and it stays stopped to the run's end: the wheels still, nothing but 0,0 sent to them
+    t, speed = res.trace.array("t"), abs(res.trace.array("speed"))
+    stopped = fig["applied_at"] + fig["stopped_after_s"]
+    assert float(t[-1]) >= end - 0.1 and res.state != "arrived", (float(t[-1]), res.state)
+    assert float(speed[t >= stopped].max()) <= STILL_SPEED, fig
+    assert all((r, lft) == (0, 0) for _t, r, lft in res.commands_after(stopped)), fig
     assert not res.contact
 
 

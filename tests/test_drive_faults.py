@@ -451,6 +451,7 @@ def test_lidar_defects_are_on_by_default() -> None:
     assert dataclasses.replace(lidar, dropout=0.0).dropout == 0.0
 
 
+@pytest.mark.slow
 def test_ublox_from_the_first_fix_is_better_than_the_receiver() -> None:
     """The u-blox 6 with no position given to the drive (it starts from its first fixes), the
     lidar matched against the map as ``sgd drive`` does with the embedded map, in a world that

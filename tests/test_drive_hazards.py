@@ -198,6 +198,7 @@ def _walled_lane_drive(tmp_path: Path, model: str, seed: int) -> tuple[object, f
     return res, float(shapely.distance(bodies[:, None], wall[None, :]).min())
 
 
+@pytest.mark.slow
 def test_with_rtk_the_robot_drives_along_a_low_wall(tmp_path: Path) -> None:
     res, clearance = _walled_lane_drive(tmp_path, "rtk", 5)
     assert res.state == "arrived", res.drive.detail  # type: ignore[attr-defined]

@@ -228,6 +228,7 @@ def test_export_formats(sim_log: Path, run_sgd) -> None:
     )
 
 
+@pytest.mark.slow
 def test_plot_png_and_svg(sim_log: Path, tmp_path: Path, run_sgd) -> None:
     result = run_sgd("log", "plot", str(sim_log), "-o", str(tmp_path / "p.png"))
     assert (result.returncode, result.stderr) == (0, f"sgd log plot: {tmp_path / 'p.png'}: track, imu, odometry\n")

@@ -276,6 +276,7 @@ def test_vibration_spikes_on_sett_not_on_asphalt(mini_world: World) -> None:
     assert peak(2, 90) < 5.0  # eastwards on asphalt
 
 
+@pytest.mark.slow
 def test_gnss_open_sky_cep_and_rtk(mini_world: World) -> None:
     # No facade near the start (the building is 40 m away, but multipath off): pure receiver noise.
     # The biases wander slowly (τ = 2 min): many short runs sample them better than a long one.
@@ -292,6 +293,7 @@ def test_gnss_open_sky_cep_and_rtk(mini_world: World) -> None:
         assert float(np.median(errors)) == pytest.approx(cep, abs=tolerance)
 
 
+@pytest.mark.slow
 def test_gnss_multipath_next_to_bt21(park_world: World) -> None:
     def errors(lat: float, lon: float, multipath: bool) -> float:
         out = []
