@@ -71,7 +71,6 @@ def test_a_lost_or_frozen_device_stops_the_wheels_within_half_a_second(device: s
     assert run.drive.state != "driving" or run.drive.detail  # held, and it says why
 
 
-@pytest.mark.slow
 def test_sgd_drive_sim_real_time_reaches_its_goal_and_logs_everything(tmp_path) -> None:
     """15 m down the lane in real time, logged."""
     from sgd.drive.recorder import DRIVE_TOPICS, DriveRecorder
