@@ -17,24 +17,36 @@ from sgd.robot.params import default_robot
 from tests.helpers import drive as kit
 
 
-def _drive_with_fault(device: str, kind: str, *, at: float = 3.5) -> tuple[float, list, object]:
-    """Drive the lane; ``at`` s after the ports are up, fail ``device``. Returns (fault time, commands, run)."""
+def _drive_with_fault(device: str, kind: str, *, driving: float = 1.0) -> tuple[float, list, object]:
+    """Drive the lane; once the motor controller has heard the robot driving for ``driving`` s,
+    fail ``device``, and end the run 1.5 s later. Returns (fault time, commands, run).
+
+    The fault waits for the drive, not for a clock: on a busy machine the drive's start (its
+    imports, the route, the first fixes) can take longer than any fixed delay."""
     routes = kit.lane_routes()
     start = "{:.8f},{:.8f}".format(*kit.ll(*kit.LANE_START))
     dest = "{:.8f},{:.8f}".format(*kit.ll(*kit.LANE_DEST))
     box: dict[str, object] = {}
+    stop = threading.Event()
 
     def on_ready(sim: object) -> None:
         box["sim"] = sim
 
-        def fail() -> None:
-            box["t"] = time.monotonic()
-            getattr(sim, kind)(device)
+        def fail_when_driving() -> None:
+            motor = sim.motor  # type: ignore[attr-defined]
+            while not stop.is_set():
+                moving = [t for t, c in list(motor.commands) if (c.right, c.left) != (0, 0)]
+                if moving and time.monotonic() - moving[0] >= driving:
+                    box["t"] = time.monotonic()
+                    getattr(sim, kind)(device)
+                    stop.wait(1.5)
+                    stop.set()
+                    return
+                stop.wait(0.02)
 
-        timer = threading.Timer(at, fail)
-        timer.daemon = True
-        timer.start()
-        box["timer"] = timer
+        watcher = threading.Thread(target=fail_when_driving, daemon=True)
+        watcher.start()
+        box["watcher"] = watcher
 
     run = run_simulated(
         kit.lane_scenario(7),
@@ -43,9 +55,12 @@ def _drive_with_fault(device: str, kind: str, *, at: float = 3.5) -> tuple[float
         robot=default_robot(),
         start=start,
         profile="jung_und_fit",
-        max_time=at + 1.5,
+        stop=stop,
+        max_time=120.0,  # a bound, not the test's measure: the run ends 1.5 s after the fault
         on_ready=on_ready,
     )
+    stop.set()
+    assert "t" in box, "the robot was not driving within the run's bound"
     motor = box["sim"].motor  # type: ignore[attr-defined]
     return float(box["t"]), list(motor.commands), run  # type: ignore[arg-type]
 
