@@ -129,17 +129,20 @@ async def run_clients(
     queue.reverse()
     latencies: list[float] = []
     errors = 0
+    refused = 0
     rng = random.Random(seed)
     interval = clients / rate if rate > 0 else 0.0
     loop = asyncio.get_running_loop()
     t_start = loop.time()
 
     async def client(phase: float) -> None:
-        nonlocal errors
+        nonlocal errors, refused
         reader, writer = await asyncio.open_connection("127.0.0.1", port, limit=16 * 1024 * 1024)
         due = t_start + phase
-        while queue:
-            index, request = queue.pop()
+        retry: tuple[int, dict] | None = None
+        while queue or retry is not None:
+            index, request = retry if retry is not None else queue.pop()
+            retry = None
             if interval:
                 delay = due - loop.time()
                 if delay > 0:
@@ -148,10 +151,22 @@ async def run_clients(
                 due += interval
             else:
                 t0 = loop.time()
-            writer.write(json.dumps({**request, "id": index}).encode() + b"\n")
-            answer = await reader.readline()
+            try:
+                writer.write(json.dumps({**request, "id": index}).encode() + b"\n")
+                answer = await reader.readline()
+            except (ConnectionResetError, BrokenPipeError):
+                answer = b""  # refused and closed before the request was read
+            doc = orjson.loads(answer) if answer else {}
+            if (doc.get("error") or {}).get("code") == "busy" or not answer:
+                # the server's per-host pool of new connections (issue 20) was full when 50
+                # clients of one host opened at once: as a robot does, wait and connect again
+                refused += 1
+                writer.close()
+                await asyncio.sleep(0.05 + 0.05 * rng.random())
+                reader, writer = await asyncio.open_connection("127.0.0.1", port, limit=16 * 1024 * 1024)
+                retry = (index, request)
+                continue
             latencies.append(loop.time() - t0)
-            doc = orjson.loads(answer)
             if not (doc.get("ok") and doc.get("id") == index and doc["route"]["waypoints"]):
                 errors += 1
                 if errors <= 5:
@@ -160,6 +175,8 @@ async def run_clients(
         await writer.wait_closed()
 
     await asyncio.gather(*(client(rng.uniform(0, interval)) for _ in range(clients)))
+    if refused:
+        print(f"  ({refused} connections refused as busy and opened again)", file=sys.stderr)
     return latencies, errors, loop.time() - t_start
 
 
