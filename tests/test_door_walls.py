@@ -211,3 +211,17 @@ def test_a_door_beside_the_end_of_a_way_gets_the_last_metres_to_it() -> None:
     # another wall across the leg (a fence between the way and the door): the path stays
     fence = np.array([[-3.0, 1.4, 3.0, 1.4]])
     assert step_to_door(path, (0.0, 0.0), wall, geometry, clearance=rule.goal_clearance, others=fence) is path
+
+
+def test_non_finite_echoes_never_move_the_wall() -> None:
+    """A NaN or infinite echo (a fault of the lidar that reaches the door approach) is no part of
+    any wall: the wall stays where the finite echoes, or the map, put it."""
+    pts = _wall_points(2.65)
+    bad_x = np.concatenate([pts[:, 0], [np.nan, np.inf, -np.inf, 2.9]])
+    bad_y = np.concatenate([pts[:, 1], [0.0, 0.5, np.nan, np.nan]])
+    seen = seen_walls(bad_x, bad_y, MAPPED, search=0.8)
+    assert np.all(np.isfinite(seen))
+    assert np.allclose(seen[0, [0, 2]], 2.65, atol=0.01)
+    # nothing finite at all: the mapped wall
+    nan = np.full(20, np.nan)
+    assert np.array_equal(seen_walls(nan, nan, MAPPED, search=0.8), MAPPED)

@@ -212,6 +212,8 @@ def seen_walls(
     parallel to the mapped wall moves it — an obstacle by the door keeps the full stop distance.
     """
     out = np.array(walls, dtype=float).reshape(-1, 4)
+    finite = np.isfinite(px) & np.isfinite(py)  # a non-finite echo is part of no wall
+    px, py = px[finite], py[finite]
     if len(px) == 0:
         return out
     cos_turn = math.cos(math.radians(fit.max_turn_deg))
@@ -345,6 +347,55 @@ def _point_at(path: NDArray[np.float64], cum: NDArray[np.float64], s: float) -> 
     return np.asarray(path[k] + f * (path[k + 1] - path[k]), dtype=float)
 
 
+def _door_normal(
+    door: tuple[float, float], walls: NDArray[np.float64], toward: NDArray[np.float64]
+) -> tuple[float, float] | None:
+    """The unit normal of the door's wall (the side nearest the door; a door on a vertex: either,
+    they meet there), pointing to the side of ``toward``; None for a wall of no length."""
+    dx, dy = door
+    near = int(np.argmin([_point_segment(dx, dy, tuple(w)) for w in walls]))  # type: ignore[arg-type]
+    x1, y1, x2, y2 = (float(v) for v in walls[near])
+    tx, ty = x2 - x1, y2 - y1
+    norm = math.hypot(tx, ty)
+    if norm <= 1e-6:
+        return None
+    nx, ny = -ty / norm, tx / norm
+    if (toward[0] - dx) * nx + (toward[1] - dy) * ny < 0:
+        nx, ny = -nx, -ny
+    return nx, ny
+
+
+def _in_front_of_door(
+    door: tuple[float, float], normal: tuple[float, float], geometry: Geometry, clearance: float
+) -> NDArray[np.float64]:
+    """Where base_footprint stands facing the door on its normal, the front ``clearance`` m from it."""
+    reach = geometry.length - geometry.rear_overhang + clearance
+    return np.array([door[0] + normal[0] * reach, door[1] + normal[1] * reach])
+
+
+def _leg_clear(
+    start: NDArray[np.float64],
+    goal: NDArray[np.float64],
+    geometry: Geometry,
+    pts: NDArray[np.float64],
+    need: float,
+    *,
+    until: float | None = None,
+) -> bool:
+    """Whether the footprint, driven straight from ``start`` to ``goal`` facing along the leg,
+    keeps at least ``need`` m from ``pts`` (sampled every 0.1 m, the first ``until`` m of it)."""
+    hx, hy = goal[0] - start[0], goal[1] - start[1]
+    h = math.hypot(hx, hy)
+    if not len(pts) or h <= 0.0:
+        return True
+    yaw = math.atan2(hy, hx)
+    for d in np.arange(0.0, (h if until is None else until) + 1e-9, 0.1):
+        p = start + (d / h) * np.array([hx, hy])
+        if float(footprint_distance(float(p[0]), float(p[1]), yaw, geometry, pts).min()) < need:
+            return False
+    return True
+
+
 def aim_at_door(
     path: NDArray[np.float64],
     door: tuple[float, float],
@@ -385,17 +436,12 @@ def aim_at_door(
     if total < lead + 0.5:
         return path
     dx, dy = door
-    # the wall the door is on: the side nearest the door (a door on a vertex: either, they meet there)
-    near = int(np.argmin([_point_segment(dx, dy, tuple(w)) for w in walls]))  # type: ignore[arg-type]
-    x1, y1, x2, y2 = (float(v) for v in walls[near])
-    tx, ty = x2 - x1, y2 - y1
-    norm = math.hypot(tx, ty)
-    if norm <= 1e-6:
-        return path
-    nx, ny = -ty / norm, tx / norm
     start = _point_at(path, cum, total - lead)
-    if (start[0] - dx) * nx + (start[1] - dy) * ny < 0:
-        nx, ny = -nx, -ny  # the normal out of the building, to the side the path comes from
+    # the normal out of the building, to the side the path comes from
+    normal = _door_normal(door, walls, start)
+    if normal is None:
+        return path
+    nx, ny = normal
     if (start[0] - dx) * nx + (start[1] - dy) * ny <= geometry.length:
         return path  # the path comes along the wall, not at it
     cos_max = math.cos(math.radians(max_angle_deg))
@@ -403,8 +449,7 @@ def aim_at_door(
     h = math.hypot(hx, hy)
     if h <= 1e-6 or -(hx * nx + hy * ny) / h < cos_max:
         return path  # the path does not meet the wall head-on
-    front = geometry.length - geometry.rear_overhang
-    goal = np.array([dx + nx * (front + clearance), dy + ny * (front + clearance)])
+    goal = _in_front_of_door(door, normal, geometry, clearance)
     hx, hy = goal[0] - start[0], goal[1] - start[1]
     h = math.hypot(hx, hy)
     if h <= 1.0 or -(hx * nx + hy * ny) / h < cos_max:
@@ -416,12 +461,8 @@ def aim_at_door(
             (_footprint_clear(path, cum, s, geometry, pts) for s in np.arange(total - lead, total - 0.05, 0.1)),
             default=math.inf,
         )
-        need = min(old, side_clearance)
-        yaw = math.atan2(hy, hx)
-        for d in np.arange(0.0, h + 1e-9, 0.1):
-            p = start + (d / h) * np.array([hx, hy])
-            if float(footprint_distance(float(p[0]), float(p[1]), yaw, geometry, pts).min()) < need - 1e-6:
-                return path
+        if not _leg_clear(start, goal, geometry, pts, min(old, side_clearance) - 1e-6):
+            return path
     k = int(np.searchsorted(cum, total - lead, side="right"))
     return np.vstack([path[:k], start[None, :], goal[None, :]])
 
@@ -463,35 +504,19 @@ def step_to_door(
     dx, dy = door
     if float(footprint_distance(float(end[0]), float(end[1]), yaw, geometry, np.array([[dx, dy]]))[0]) <= beside:
         return path
-    near = int(np.argmin([_point_segment(dx, dy, tuple(w)) for w in walls]))  # type: ignore[arg-type]
-    x1, y1, x2, y2 = (float(v) for v in walls[near])
-    tx, ty = x2 - x1, y2 - y1
-    norm = math.hypot(tx, ty)
-    if norm <= 1e-6:
+    # the normal out of the building, to the side of the path's end
+    normal = _door_normal(door, walls, end)
+    if normal is None or (end[0] - dx) * normal[0] + (end[1] - dy) * normal[1] <= 0.0:
         return path
-    nx, ny = -ty / norm, tx / norm
-    if (end[0] - dx) * nx + (end[1] - dy) * ny < 0:
-        nx, ny = -nx, -ny  # the normal out of the building, to the side of the path's end
-    if (end[0] - dx) * nx + (end[1] - dy) * ny <= 0.0:
-        return path
-    front = geometry.length - geometry.rear_overhang
-    goal = np.array([dx + nx * (front + clearance), dy + ny * (front + clearance)])
-    hx, hy = goal[0] - end[0], goal[1] - end[1]
-    h = math.hypot(hx, hy)
+    goal = _in_front_of_door(door, normal, geometry, clearance)
+    h = math.hypot(goal[0] - end[0], goal[1] - end[1])
     if h <= 0.2 or h > reach:
         return path
-    leg_yaw = math.atan2(hy, hx)
-    door_walls_pts = sample_segments(walls, step=0.05)
     other_pts = sample_segments(others, step=0.05) if others is not None and len(others) else np.zeros((0, 2))
-    for d in np.arange(0.0, h + 1e-9, 0.1):
-        p = end + (d / h) * np.array([hx, hy])
-        pts = other_pts if d > h - 1.0 else np.vstack([other_pts, door_walls_pts])
-        if (
-            len(pts)
-            and float(footprint_distance(float(p[0]), float(p[1]), leg_yaw, geometry, pts).min()) < side_clearance
-        ):
-            return path
-    return np.vstack([path, goal[None, :]])
+    clear = _leg_clear(end, goal, geometry, other_pts, side_clearance) and _leg_clear(
+        end, goal, geometry, sample_segments(walls, step=0.05), side_clearance, until=h - 1.0
+    )
+    return np.vstack([path, goal[None, :]]) if clear else path
 
 
 def door_xy(door: Mapping[str, Any], frame: LocalFrame) -> tuple[float, float]:
