@@ -122,7 +122,7 @@ def test_example_pipeline_script(tmp_path: Path, shell) -> None:
     script = EXAMPLES / "build_map.sh"
     done = shell(f"SGD_NOW=2026-04-04T08:00:00Z bash {script} out")
     assert done.returncode == 0, done.stderr
-    assert done.stderr.startswith("sgd fetch: bbox 53.5533,10.019,53.558,10.025: kept 1529 nodes")
+    assert done.stderr.startswith("sgd fetch: bbox 53.5533,10.019,53.558,10.025: kept 1710 nodes")
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
         "augment-summary.json",
         "park.addresses.json",

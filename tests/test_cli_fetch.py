@@ -59,7 +59,7 @@ def test_acceptance_fetch_source_bbox(park_osm: Path, tmp_path: Path, run_sgd) -
     assert all(ref in data.nodes for w in data.ways.values() for ref in w.nodes)
     assert result.stderr == (
         f"sgd fetch: bbox {BOX.replace('10.0230', '10.023')}: kept {len(data.nodes)} nodes, {len(data.ways)} ways, "
-        f"{len(data.relations)} relations; 2091 nodes dropped; 23 ways cut at the border (3 extra pieces)\n"
+        f"{len(data.relations)} relations; 2031 nodes dropped; 25 ways cut at the border (3 extra pieces)\n"
     )
 
 
@@ -67,13 +67,13 @@ def test_fetch_source_stdin_to_stdout(park_osm: Path, run_sgd) -> None:
     result = run_sgd("fetch", "--source", "-", "--bbox", BOX, input=gzip.compress(park_osm.read_bytes()))
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith(b"<?xml version='1.0' encoding='UTF-8'?>\n<osm version='0.6' generator='sgd")
-    assert result.stdout.count(b"<node ") == 472
+    assert result.stdout.count(b"<node ") == 532
 
 
 def test_fetch_source_pbf_output(park_osm: Path, tmp_path: Path, run_sgd) -> None:
     result = run_sgd("fetch", "--source", str(park_osm), "--bbox", BOX, "-o", "x.osm.pbf")
     assert result.returncode == 0, result.stderr
-    assert len(read_osm(tmp_path / "x.osm.pbf").nodes) == 472
+    assert len(read_osm(tmp_path / "x.osm.pbf").nodes) == 532
 
 
 HOSTILE = {

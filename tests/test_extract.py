@@ -139,3 +139,19 @@ def test_extract_pbf_source_equals_xml_source(park_osm: Path, tmp_path: Path) ->
     a, b = read_osm(tmp_path / "a.osm"), read_osm(tmp_path / "b.osm")
     assert list(a.nodes) == list(b.nodes)
     assert [(w.id, w.nodes, w.tags) for w in a.ways.values()] == [(w.id, w.nodes, w.tags) for w in b.ways.values()]
+
+
+def test_named_places_are_taken_from_osm() -> None:
+    """Issue 16's named places (a bank, a station entrance) survive ``sgd fetch``'s selection:
+    every key :func:`sgd.map.addresses.place_kind` reads is selected."""
+    from sgd.map.addresses import place_kind
+    from sgd.osm.extract import DEFAULT_SELECTION
+    from sgd.osm.model import Node
+    from sgd.osm.tags import PLACE_KEYS, STATION_RAILWAY
+
+    for key in PLACE_KEYS:
+        node = Node(1, 53.55, 10.02, {"name": "A place", key: "bank" if key == "amenity" else "yes"}, {})
+        assert place_kind(node.tags) is not None
+        assert DEFAULT_SELECTION.selects(node), key
+    for value in STATION_RAILWAY:
+        assert DEFAULT_SELECTION.selects(Node(2, 53.55, 10.02, {"name": "U Lohmühlenstraße", "railway": value}, {}))

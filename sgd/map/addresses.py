@@ -64,7 +64,7 @@ from sgd.fileio import PathLike, atomic_output
 from sgd.geo import LocalFrame
 from sgd.osm.model import Node, OsmData, Relation, Way
 from sgd.osm.tagmatch import TagCondition, any_condition_holds, condition_from_yaml
-from sgd.osm.tags import ALLOWED_BARRIER, ALLOWED_HIGHWAY
+from sgd.osm.tags import ALLOWED_BARRIER, ALLOWED_HIGHWAY, PLACE_KEYS, STATION_PUBLIC_TRANSPORT, STATION_RAILWAY
 
 if TYPE_CHECKING:
     from shapely.geometry.base import BaseGeometry
@@ -529,7 +529,6 @@ def _is_entrance(tags: Mapping[str, str], options: AddressOptions) -> bool:
 
 #: Tags that make a named element a destination of its own (a named place), in the order
 #: their value is used as the place's kind.
-PLACE_KEYS = ("amenity", "shop", "office", "healthcare", "craft", "tourism", "leisure")
 #: Values of those keys that are street furniture or parking, not somewhere a user walks to.
 _NOT_A_PLACE = frozenset(
     {
@@ -543,8 +542,6 @@ _PLACE_BUILDINGS = frozenset(
     {"university", "school", "college", "hospital", "train_station", "church", "hotel", "public", "civic",
      "government", "office", "retail", "supermarket", "kindergarten", "museum", "library"}
 )  # fmt: skip
-_STATION_RAILWAY = frozenset({"station", "subway_entrance", "halt", "tram_stop"})
-_STATION_PT = frozenset({"station", "stop_position", "stop_area"})
 _STATION_PREFIX = re.compile(
     r"^\s*(?:u-?bahn(?:hof|station)?|s-?bahn(?:hof|station)?|u-?bf\.?|s-?bf\.?|bahnhof|bf\.?|haltestelle|station|u|s)"
     r"(?:\s+|-(?=\w))",
@@ -562,7 +559,7 @@ def place_kind(tags: Mapping[str, str]) -> str | None:
     """What a named element is as a destination (``"station"``, ``"bank"``, …), None: no place."""
     if not (tags.get("name") or "").strip() or "highway" in tags:
         return None
-    if tags.get("railway") in _STATION_RAILWAY or tags.get("public_transport") in _STATION_PT:
+    if tags.get("railway") in STATION_RAILWAY or tags.get("public_transport") in STATION_PUBLIC_TRANSPORT:
         return "station"
     for key in PLACE_KEYS:
         value = tags.get(key)

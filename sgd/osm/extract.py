@@ -2,7 +2,8 @@
 
 One :class:`Selection` describes the content of an operating area — walkable
 highway ways (minus excluded kinds, the thesis excluded ``secondary``), address
-carriers (nodes, buildings, relations, entrances), barriers, kerbs, crossings
+carriers (nodes, buildings, relations, entrances), named places (shops, banks,
+stations …: :data:`sgd.osm.tags.PLACE_KEYS`), barriers, kerbs, crossings
 and trees — and is used both to build the Overpass query and to filter a local
 extract, so that both paths give the same kind of file.
 
@@ -27,6 +28,7 @@ from dataclasses import dataclass, field
 from sgd.errors import InputError
 from sgd.geo import Area
 from sgd.osm.model import Element, Node, Relation, Way
+from sgd.osm.tags import PLACE_KEYS, STATION_PUBLIC_TRANSPORT, STATION_RAILWAY
 
 __all__ = [
     "DEFAULT_SELECTION",
@@ -83,6 +85,14 @@ _EXTRA_SELECTORS = (
     Selector("node", "highway", "crossing"),
     Selector("node", "crossing"),
     Selector("node", "natural", "tree"),
+    # named places as destinations (sgd.map.addresses.place_kind): POIs and their buildings
+    *(Selector(kind, key) for key in PLACE_KEYS for kind in ("node", "way")),
+    *(Selector("node", "railway", value) for value in sorted(STATION_RAILWAY)),
+    *(
+        Selector(kind, "public_transport", value)
+        for value in sorted(STATION_PUBLIC_TRANSPORT)
+        for kind in ("node", "way")
+    ),
 )
 
 

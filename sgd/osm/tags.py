@@ -20,6 +20,9 @@ __all__ = [
     "DEFAULT_BUILDING_HEIGHT",
     "LEVEL_HEIGHT",
     "NODE_ATTRIBUTES",
+    "PLACE_KEYS",
+    "STATION_PUBLIC_TRANSPORT",
+    "STATION_RAILWAY",
     "WAY_ATTRIBUTES",
     "building_height_m",
     "format_number",
@@ -56,6 +59,12 @@ WAY_ATTRIBUTES: tuple[str, ...] = ("highway", "surface", "width", "slope", "haza
 #: Node attributes the .nav file knows.
 NODE_ATTRIBUTES: tuple[str, ...] = ("barrier", "curb")
 ADDRESS_KEYS: tuple[str, ...] = ("addr:street", "addr:housenumber", "addr:housename")
+#: Keys whose value says what a named element is as a destination (issue 16's named places:
+#: ``sgd.map.addresses.place_kind``; ``sgd.osm.extract`` takes them from OSM).
+PLACE_KEYS: tuple[str, ...] = ("amenity", "shop", "office", "healthcare", "craft", "tourism", "leisure")
+#: ``railway`` and ``public_transport`` values that make a named element a station.
+STATION_RAILWAY: frozenset[str] = frozenset({"station", "subway_entrance", "halt", "tram_stop"})
+STATION_PUBLIC_TRANSPORT: frozenset[str] = frozenset({"station", "stop_position", "stop_area"})
 
 _NUMBER = r"[-+]?(?:\d+(?:[.,]\d*)?|[.,]\d+)"
 _LENGTH = re.compile(rf"^\s*({_NUMBER})\s*(m|metres?|meters?|cm|mm|km|ft|feet|'|\"|in)?\s*$", re.IGNORECASE)
